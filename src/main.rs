@@ -1,0 +1,196 @@
+//! `tessera`: the command line. Thin: parse arguments, set up output, call into the crates.
+
+mod bench;
+mod metrics;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use tessera_worker::integrator::PathStats;
+use tessera_worker::render::{DEFAULT_TILE, render_film};
+use tessera_worker::{Bundle, Film, LightSamplerKind, RenderSettings, SamplerKind, Scene, exr_io};
+
+#[derive(Parser)]
+#[command(
+    name = "tessera",
+    version,
+    about = "A distributed tile render farm: unbiased path tracing into OpenEXR"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene on this machine to an OpenEXR file.
+    Render(RenderArgs),
+    /// Print speed and error figures for a scene (Mrays/s, Msamples/s, path length, efficiency).
+    Bench(bench::BenchArgs),
+}
+
+/// Settings that change the estimate; each overrides the scene file's `[render]` value.
+#[derive(Args, Clone, Debug, Default)]
+pub struct SettingsArgs {
+    /// Samples per pixel.
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Seed of every sample stream.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// How direct lighting picks its one emitter: uniform | power | spatial.
+    #[arg(long, value_parser = parse_light_sampler)]
+    pub light_sampler: Option<LightSamplerKind>,
+    /// Sample streams: sobol (Owen-scrambled, the default) | independent.
+    #[arg(long, value_parser = parse_sampler)]
+    pub sampler: Option<SamplerKind>,
+    /// Maximum path segments (1 = only directly visible emitters, 2 = direct lighting). Biased;
+    /// absent = unbounded with Russian roulette.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_depth: Option<u32>,
+}
+
+impl SettingsArgs {
+    pub fn apply(&self, mut s: RenderSettings) -> RenderSettings {
+        if let Some(v) = self.spp {
+            s.spp = v;
+        }
+        if let Some(v) = self.seed {
+            s.seed = v;
+        }
+        if let Some(v) = self.light_sampler {
+            s.light_sampler = v;
+        }
+        if let Some(v) = self.sampler {
+            s.sampler = v;
+        }
+        if self.max_depth.is_some() {
+            s.max_depth = self.max_depth;
+        }
+        s
+    }
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// Scene file (TOML). Absent: the embedded Cornell box.
+    scene: Option<PathBuf>,
+    /// Output EXR. Default: `<scene-stem>.exr` in the current folder.
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    #[command(flatten)]
+    settings: SettingsArgs,
+    /// Render threads. Default: all cores.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    threads: Option<u32>,
+}
+
+fn parse_light_sampler(s: &str) -> Result<LightSamplerKind, String> {
+    LightSamplerKind::parse(s)
+        .ok_or_else(|| format!("unknown light sampler {s:?}; expected uniform | power | spatial"))
+}
+
+fn parse_sampler(s: &str) -> Result<SamplerKind, String> {
+    SamplerKind::parse(s)
+        .ok_or_else(|| format!("unknown sampler {s:?}; expected sobol | independent"))
+}
+
+/// Load a scene from a file, or the embedded default; print its warnings.
+pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
+    let bundle = match path {
+        Some(p) => Bundle::from_path(p)?,
+        None => Bundle::embedded_default(),
+    };
+    let scene = Scene::load(&bundle)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(scene)
+}
+
+/// A rayon pool with `threads` threads (all cores if `None`).
+pub fn thread_pool(threads: Option<u32>) -> Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        b = b.num_threads(n as usize);
+    }
+    b.build().context("cannot start the render threads")
+}
+
+/// Render the whole film on `pool` with a progress bar on stderr (drawn only on a terminal).
+pub fn render_with_progress(
+    scene: &Scene,
+    settings: &RenderSettings,
+    pool: &rayon::ThreadPool,
+    show_progress: bool,
+) -> (Film, PathStats, f64) {
+    let total = scene.pixel_count() * settings.spp as u64;
+    let bar = if show_progress {
+        ProgressBar::new(total)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {human_pos}/{human_len} samples  {per_sec}  ETA {eta}",
+        )
+        .expect("valid template"),
+    );
+    let start = Instant::now();
+    let (film, stats) = pool.install(|| {
+        render_film(scene, settings, 0..settings.spp, DEFAULT_TILE, &|n| {
+            bar.inc(n)
+        })
+    });
+    bar.finish_and_clear();
+    (film, stats, start.elapsed().as_secs_f64())
+}
+
+fn render(args: RenderArgs) -> Result<()> {
+    let scene = load_scene(args.scene.as_deref())?;
+    let settings = args.settings.apply(scene.settings);
+    if settings.spp == 0 {
+        bail!("--spp must be at least 1");
+    }
+    let output = args
+        .output
+        .unwrap_or_else(|| PathBuf::from(format!("{}.exr", scene.name)));
+    let pool = thread_pool(args.threads)?;
+    let (film, stats, secs) = render_with_progress(&scene, &settings, &pool, true);
+    exr_io::write_film(&output, &film)?;
+    if stats.non_finite > 0 {
+        eprintln!(
+            "warning: {} sample(s) were not finite and were counted as black",
+            stats.non_finite
+        );
+    }
+    eprintln!(
+        "rendered {}: {}x{}, {} spp, {} light sampler, {} sampler, {:.2} s, {:.2} Msamples/s, {:.2} Mrays/s, {} threads",
+        output.display(),
+        scene.width,
+        scene.height,
+        settings.spp,
+        settings.light_sampler.name(),
+        settings.sampler.name(),
+        secs,
+        stats.paths as f64 / secs / 1e6,
+        stats.rays as f64 / secs / 1e6,
+        pool.current_num_threads(),
+    );
+    Ok(())
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Render(a) => render(a),
+        Command::Bench(a) => bench::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,283 @@
+//! The command line end to end: the default render, and every bad input getting a clear error
+//! (file and line or field, non-zero exit, no panic, no output written).
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use common::*;
+use tessera_worker::exr_io;
+
+fn tessera(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tessera"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+const OBJ: &str = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nusemtl white\nf 1 4 3 2\n\
+                   v 0 1 0\nv 1 1 0\nv 1 1 1\nv 0 1 1\nusemtl light\nf 5 6 7 8\n";
+const MTL: &str = "newmtl white\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0 0 0\nKe 4 4 4\n";
+const TOML: &str = "[camera]\neye = [0.5, 0.5, -2.0]\ntarget = [0.5, 0.3, 0.5]\nup = [0.0, 1.0, 0.0]\nvfov = 60.0\n\
+                    [film]\nwidth = 8\nheight = 6\n[render]\nspp = 2\n[[mesh]]\nobj = \"m.obj\"\n";
+
+/// Write a scene with `toml`, `obj`, `mtl`, render it, and return the process output.
+fn render_scene(toml: &str, obj: &str, mtl: &str) -> (TempDir, Output) {
+    let dir = TempDir::new("cli");
+    dir.write(&[("scene.toml", toml), ("m.obj", obj), ("m.mtl", mtl)]);
+    let out = tessera(dir.path(), &["render", "scene.toml", "-o", "out.exr"]);
+    (dir, out)
+}
+
+/// The render fails with an error naming `file` and containing `needle`; nothing is written.
+fn assert_error(toml: &str, obj: &str, mtl: &str, file_and_line: &str, needle: &str) {
+    let (dir, out) = render_scene(toml, obj, mtl);
+    let err = stderr(&out);
+    assert!(
+        !out.status.success(),
+        "expected failure, got success; stderr: {err}"
+    );
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert!(
+        err.contains(file_and_line),
+        "error should name {file_and_line:?}: {err}"
+    );
+    assert!(err.contains(needle), "error should say {needle:?}: {err}");
+    assert!(!dir.path().join("out.exr").exists(), "no output on error");
+}
+
+#[test]
+fn the_default_render_needs_no_flags() {
+    let dir = TempDir::new("default");
+    let out = tessera(dir.path(), &["render", "--spp", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("rendered cornell-box.exr"),
+        "{}",
+        stderr(&out)
+    );
+    let image = exr_io::read_rgb(&dir.path().join("cornell-box.exr")).unwrap();
+    assert_eq!((image.width, image.height), (256, 256));
+    assert!(
+        image
+            .rgb
+            .iter()
+            .flatten()
+            .all(|v| v.is_finite() && *v >= 0.0)
+    );
+    assert!(image.samples.unwrap().iter().all(|&n| n == 2));
+    assert!(image.variance.is_some());
+    // Nothing but the output is left in the folder (no temporary file).
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+}
+
+#[test]
+fn a_good_scene_renders() {
+    let (dir, out) = render_scene(TOML, OBJ, MTL);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(dir.path().join("out.exr").exists());
+}
+
+#[test]
+fn missing_files_are_named() {
+    let dir = TempDir::new("missing");
+    let out = tessera(dir.path(), &["render", "nope.toml"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("nope.toml"), "{}", stderr(&out));
+    assert_error(
+        &TOML.replace("m.obj", "gone.obj"),
+        OBJ,
+        MTL,
+        "gone.obj",
+        "cannot read",
+    );
+    assert_error(
+        TOML,
+        &OBJ.replace("mtllib m.mtl", "mtllib other.mtl"),
+        MTL,
+        "other.mtl",
+        "cannot read",
+    );
+}
+
+#[test]
+fn toml_errors_name_the_line_or_field() {
+    assert_error(
+        &TOML.replace("vfov = 60.0", "vfov = = 60"),
+        OBJ,
+        MTL,
+        "scene.toml:5",
+        "",
+    );
+    assert_error(
+        &TOML.replace("vfov = 60.0", "vfov = 60.0\nfocus = 3"),
+        OBJ,
+        MTL,
+        "scene.toml:6",
+        "focus",
+    );
+    assert_error(
+        &TOML.replace("vfov = 60.0", "vfov = nan"),
+        OBJ,
+        MTL,
+        "scene.toml",
+        "[camera].vfov",
+    );
+    assert_error(
+        &TOML.replace("vfov = 60.0", "vfov = 200.0"),
+        OBJ,
+        MTL,
+        "scene.toml",
+        "[camera].vfov",
+    );
+    assert_error(
+        &TOML.replace("eye = [0.5, 0.5, -2.0]", "eye = [0.5, inf, -2.0]"),
+        OBJ,
+        MTL,
+        "scene.toml",
+        "[camera].eye",
+    );
+    assert_error(
+        &TOML.replace("width = 8", "width = 0"),
+        OBJ,
+        MTL,
+        "scene.toml",
+        "[film].width",
+    );
+    assert_error(
+        &TOML.replace("spp = 2", "spp = -1"),
+        OBJ,
+        MTL,
+        "scene.toml",
+        "[render].spp",
+    );
+    assert_error(
+        &TOML.replace("spp = 2", "light_sampler = \"best\""),
+        OBJ,
+        MTL,
+        "scene.toml",
+        "[render].light_sampler",
+    );
+    assert_error(
+        &TOML.replace("spp = 2", "max_depth = 0"),
+        OBJ,
+        MTL,
+        "scene.toml",
+        "[render].max_depth",
+    );
+    assert_error(
+        &TOML
+            .replace("up = [0.0, 1.0, 0.0]", "up = [0.0, 0.0, 1.0]")
+            .replace("target = [0.5, 0.3, 0.5]", "target = [0.5, 0.5, 0.5]"),
+        OBJ,
+        MTL,
+        "scene.toml",
+        "[camera].up",
+    );
+    assert_error(
+        &TOML.replace("m.obj", "../m.obj"),
+        OBJ,
+        MTL,
+        "scene.toml",
+        "leaves the scene's folder",
+    );
+}
+
+#[test]
+fn obj_and_mtl_errors_name_the_line() {
+    assert_error(
+        TOML,
+        &OBJ.replace("v 1 0 1", "v 1 nan 1"),
+        MTL,
+        "m.obj:4",
+        "not finite",
+    );
+    assert_error(
+        TOML,
+        &OBJ.replace("v 1 0 1", "v 1 zero 1"),
+        MTL,
+        "m.obj:4",
+        "not a number",
+    );
+    assert_error(
+        TOML,
+        &OBJ.replace("f 1 4 3 2", "f 1 4 3 99"),
+        MTL,
+        "m.obj:7",
+        "vertex 99",
+    );
+    assert_error(
+        TOML,
+        OBJ,
+        &MTL.replace("Kd 0.5 0.5 0.5", "Kd 0.5 1.2 0.5"),
+        "m.mtl:2",
+        "Kd",
+    );
+    assert_error(
+        TOML,
+        OBJ,
+        &MTL.replace("Ke 4 4 4", "Ke 4 -1 4"),
+        "m.mtl:5",
+        "Ke",
+    );
+}
+
+#[test]
+fn warnings_for_what_is_not_modelled_degenerate_or_dark() {
+    let mtl = MTL.replace(
+        "Kd 0.5 0.5 0.5",
+        "Kd 0.5 0.5 0.5\nKs 0.3 0.3 0.3\nmap_Kd wood.png\nd 0.5\nillum 7",
+    );
+    let obj = format!("{OBJ}v 2 2 2\nf 1 1 2\nf 9 9 9\n");
+    let (_dir, out) = render_scene(TOML, &obj, &mtl);
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    for needle in [
+        "m.mtl:3: material 'white': `Ks 0.3 0.3 0.3`",
+        "`map_Kd wood.png`",
+        "`d 0.5`",
+        "`illum 7`",
+        "dropped 2 degenerate",
+    ] {
+        assert!(err.contains(needle), "missing warning {needle:?}: {err}");
+    }
+    let dark = MTL.replace("Ke 4 4 4", "");
+    let (dir, out) = render_scene(TOML, OBJ, &dark);
+    assert!(out.status.success());
+    assert!(stderr(&out).contains("no emitter"), "{}", stderr(&out));
+    let image = exr_io::read_rgb(&dir.path().join("out.exr")).unwrap();
+    assert!(image.rgb.iter().flatten().all(|v| *v == 0.0));
+}
+
+#[test]
+fn a_scene_without_triangles_is_an_error() {
+    assert_error(
+        TOML,
+        "mtllib m.mtl\nv 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n",
+        MTL,
+        "scene.toml",
+        "no triangles",
+    );
+}
+
+#[test]
+fn every_shipped_scene_renders_finite() {
+    for entry in std::fs::read_dir(repo().join("scenes")).unwrap() {
+        let path = entry.unwrap().path().join("scene.toml");
+        if !path.exists() {
+            continue;
+        }
+        let scene = load(&path);
+        let settings = tessera_worker::RenderSettings {
+            spp: 4,
+            ..scene.settings
+        };
+        render(&scene, &settings);
+    }
+}

@@ -1,0 +1,75 @@
+//! Determinism: sample ranges add up bit for bit, and the thread count never changes a byte.
+
+mod common;
+
+use std::process::Command;
+
+use common::*;
+use tessera_worker::render::render_film;
+use tessera_worker::{LightSamplerKind, RenderSettings, SamplerKind};
+
+#[test]
+fn sample_ranges_add_up_bit_for_bit() {
+    let scene = load(&repo().join("scenes/three-lights/scene.toml"));
+    for sampler in [SamplerKind::Sobol, SamplerKind::Independent] {
+        let s = RenderSettings {
+            spp: 20,
+            seed: 9,
+            sampler,
+            light_sampler: LightSamplerKind::Spatial,
+            max_depth: None,
+        };
+        let (whole, _) = render_film(&scene, &s, 0..20, 16, &|_| {});
+        let (a, _) = render_film(&scene, &s, 0..7, 16, &|_| {});
+        let (b, _) = render_film(&scene, &s, 7..8, 7, &|_| {});
+        let (c, _) = render_film(&scene, &s, 8..20, 32, &|_| {});
+        // Merge in a different order than the samples were drawn.
+        let mut merged = c.clone();
+        for (i, p) in merged.pixels.iter_mut().enumerate() {
+            p.merge(&a.pixels[i]);
+            p.merge(&b.pixels[i]);
+        }
+        assert_eq!(
+            merged, whole,
+            "{sampler:?}: [0,7) + [7,8) + [8,20) differs from [0,20)"
+        );
+    }
+}
+
+#[test]
+fn thread_count_changes_no_byte() {
+    let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
+    let s = RenderSettings {
+        spp: 4,
+        ..scene.settings
+    };
+    let films: Vec<_> = [1usize, 2, 3]
+        .iter()
+        .map(|&n| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap();
+            pool.install(|| render_film(&scene, &s, 0..4, 32, &|_| {}).0)
+        })
+        .collect();
+    assert_eq!(films[0], films[1]);
+    assert_eq!(films[0], films[2]);
+}
+
+#[test]
+fn the_cli_writes_the_same_bytes_with_one_and_two_threads() {
+    let dir = TempDir::new("threads");
+    let mut outputs = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("t{threads}.exr"));
+        let status = Command::new(env!("CARGO_BIN_EXE_tessera"))
+            .args(["render", "--spp", "3", "--threads", threads, "-o"])
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(status.success());
+        outputs.push(std::fs::read(&out).unwrap());
+    }
+    assert_eq!(outputs[0], outputs[1]);
+}

@@ -1,0 +1,307 @@
+//! The acceleration structure: obvhs's compressed 8-wide BVH (CWBVH) over the scene's triangles,
+//! traversed with our own watertight triangle test.
+//!
+//! Two details of obvhs matter for correctness:
+//! - its node test clamps a ray's entry distance to a fixed `1e-4` (in units of the ray's
+//!   direction) and ignores `tmin`, so geometry closer than `1e-4 |d|` to the origin would be
+//!   skipped. We hand obvhs the direction scaled by an exact power of two `k` chosen from the
+//!   scene's extent, so that clamp corresponds to `~1e-13` of the scene's size, far below the
+//!   rounding error of any coordinate; distances are converted back exactly.
+//! - its `Ray::new` replaces direction components below `f32::EPSILON` by a clamped inverse,
+//!   which would be wrong after scaling; we build the ray ourselves with exact inverses.
+
+use std::time::Duration;
+
+use glam::Vec3A;
+use obvhs::{
+    BvhBuildParams,
+    cwbvh::{CwBvh, builder::build_cwbvh_from_tris},
+    ray::{Ray, RayHit},
+};
+
+use crate::geometry::{PreparedRay, Triangle};
+
+/// Which obvhs build preset to use (the benchmark compares them).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum BvhPreset {
+    #[default]
+    Fast,
+    Medium,
+    Slow,
+}
+
+impl BvhPreset {
+    fn params(self) -> BvhBuildParams {
+        match self {
+            BvhPreset::Fast => BvhBuildParams::fast_build(),
+            BvhPreset::Medium => BvhBuildParams::medium_build(),
+            BvhPreset::Slow => BvhBuildParams::slow_build(),
+        }
+    }
+}
+
+/// The closest intersection found by [`Bvh::closest`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Index of the triangle in the slice the BVH was built from.
+    pub prim: u32,
+    /// Distance along the (unit) ray direction.
+    pub t: f32,
+    /// Barycentric weights of the triangle's three vertices.
+    pub b: [f32; 3],
+}
+
+pub struct Bvh {
+    cwbvh: Option<CwBvh>,
+    /// The triangles in BVH leaf order, so a leaf's primitive id indexes them directly.
+    tris: Vec<Triangle>,
+    /// BVH order → index in the caller's slice.
+    order: Vec<u32>,
+    /// The exact power of two that scales directions handed to obvhs (see the module docs).
+    k: f32,
+    inv_k: f32,
+}
+
+impl Bvh {
+    pub fn build(triangles: &[Triangle], preset: BvhPreset) -> Bvh {
+        let mut extent = 0.0f32;
+        if let Some(first) = triangles.first() {
+            let (mut lo, mut hi) = (first.p[0], first.p[0]);
+            for t in triangles {
+                for v in t.p {
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+            }
+            extent = (hi - lo).max_element();
+        }
+        let exponent = if extent > 0.0 && extent.is_finite() {
+            extent.log2().floor() as i32 - 30
+        } else {
+            -30
+        };
+        let k = 2f32.powi(exponent.clamp(-120, 100));
+        if triangles.is_empty() {
+            return Bvh {
+                cwbvh: None,
+                tris: Vec::new(),
+                order: Vec::new(),
+                k,
+                inv_k: 1.0 / k,
+            };
+        }
+        let obvhs_tris: Vec<obvhs::triangle::Triangle> = triangles
+            .iter()
+            .map(|t| obvhs::triangle::Triangle {
+                v0: t.p[0],
+                v1: t.p[1],
+                v2: t.p[2],
+            })
+            .collect();
+        let cwbvh = build_cwbvh_from_tris(&obvhs_tris, preset.params(), &mut Duration::default());
+        let order = cwbvh.primitive_indices.clone();
+        let tris = order.iter().map(|&i| triangles[i as usize]).collect();
+        Bvh {
+            cwbvh: Some(cwbvh),
+            tris,
+            order,
+            k,
+            inv_k: 1.0 / k,
+        }
+    }
+
+    /// The ray handed to obvhs: unit direction scaled by `k`, exact inverse, no zero component.
+    fn obvhs_ray(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> Ray {
+        let tiny = 1e-20f32;
+        let d = Vec3A::new(
+            dir.x.abs().max(tiny).copysign(dir.x),
+            dir.y.abs().max(tiny).copysign(dir.y),
+            dir.z.abs().max(tiny).copysign(dir.z),
+        ) * self.k;
+        Ray {
+            origin,
+            direction: d,
+            inv_direction: d.recip(),
+            tmin: 0.0,
+            tmax: t_max * self.inv_k,
+        }
+    }
+
+    /// Closest hit with `0 < t < t_max` along the unit direction `dir`.
+    #[inline]
+    pub fn closest(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> Option<Hit> {
+        let cwbvh = self.cwbvh.as_ref()?;
+        let ray = PreparedRay::new(origin, dir);
+        let mut best: Option<Hit> = None;
+        let mut hit = RayHit::none();
+        let (k, inv_k) = (self.k, self.inv_k);
+        cwbvh.ray_traverse(
+            self.obvhs_ray(origin, dir, t_max),
+            &mut hit,
+            |r, id| match self.tris[id].intersect(&ray, r.tmax * k) {
+                Some(h) => {
+                    best = Some(Hit {
+                        prim: id as u32,
+                        t: h.t,
+                        b: h.b,
+                    });
+                    h.t * inv_k
+                }
+                None => f32::INFINITY,
+            },
+        );
+        best.map(|h| Hit {
+            prim: self.order[h.prim as usize],
+            ..h
+        })
+    }
+
+    /// Whether anything lies on the segment `0 < t < t_max` along the unit direction `dir`
+    /// (the shadow-ray query: stops at the first hit found).
+    #[inline]
+    pub fn occluded(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> bool {
+        let Some(cwbvh) = self.cwbvh.as_ref() else {
+            return false;
+        };
+        let ray = PreparedRay::new(origin, dir);
+        let k = self.k;
+        let inv_k = self.inv_k;
+        !cwbvh.ray_traverse_miss(self.obvhs_ray(origin, dir, t_max), |r, id| {
+            match self.tris[id].intersect(&ray, r.tmax * k) {
+                Some(h) => h.t * inv_k,
+                None => f32::INFINITY,
+            }
+        })
+    }
+}
+
+/// Brute force over every triangle: the reference the BVH is tested against.
+pub fn closest_brute_force(
+    tris: &[Triangle],
+    origin: Vec3A,
+    dir: Vec3A,
+    t_max: f32,
+) -> Option<Hit> {
+    let ray = PreparedRay::new(origin, dir);
+    let mut best: Option<Hit> = None;
+    let mut t_best = t_max;
+    for (i, tri) in tris.iter().enumerate() {
+        if let Some(h) = tri.intersect(&ray, t_best) {
+            t_best = h.t;
+            best = Some(Hit {
+                prim: i as u32,
+                t: h.t,
+                b: h.b,
+            });
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::vec3a;
+
+    /// A small deterministic generator for test geometry (not the renderer's sample streams).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f32 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 40) as f32) / (1u64 << 24) as f32
+        }
+        fn v(&mut self) -> Vec3A {
+            vec3a(self.next(), self.next(), self.next())
+        }
+    }
+
+    fn random_soup(rng: &mut Lcg, n: usize, scale: f32, offset: Vec3A) -> Vec<Triangle> {
+        (0..n)
+            .map(|_| {
+                let c = rng.v() * 10.0;
+                let a = c + (rng.v() - 0.5) * 2.0;
+                let b = c + (rng.v() - 0.5) * 2.0;
+                let d = c + (rng.v() - 0.5) * 2.0;
+                Triangle::new(a * scale + offset, b * scale + offset, d * scale + offset)
+            })
+            .collect()
+    }
+
+    fn check_against_brute_force(scale: f32, offset: Vec3A) {
+        let mut rng = Lcg(7);
+        let tris = random_soup(&mut rng, 500, scale, offset);
+        let bvh = Bvh::build(&tris, BvhPreset::Fast);
+        let mut hits = 0;
+        for _ in 0..3000 {
+            let o = (rng.v() * 14.0 - 2.0) * scale + offset;
+            let d = (rng.v() - 0.5).normalize();
+            let t_max = if rng.next() < 0.5 {
+                f32::INFINITY
+            } else {
+                rng.next() * 8.0 * scale
+            };
+            let a = bvh.closest(o, d, t_max);
+            let b = closest_brute_force(&tris, o, d, t_max);
+            match (a, b) {
+                (Some(a), Some(b)) => {
+                    hits += 1;
+                    assert_eq!(a.t, b.t, "closest distance differs at scale {scale}");
+                    if a.prim != b.prim {
+                        // Only a tie (two triangles at exactly the same t) may differ.
+                        let ray = PreparedRay::new(o, d);
+                        let other = tris[a.prim as usize].intersect(&ray, f32::INFINITY);
+                        assert_eq!(other.map(|h| h.t), Some(b.t));
+                    }
+                }
+                (None, None) => {}
+                _ => panic!("bvh {a:?} vs brute force {b:?} at scale {scale}, offset {offset}"),
+            }
+            assert_eq!(
+                bvh.occluded(o, d, t_max),
+                b.is_some(),
+                "any-hit differs at scale {scale}"
+            );
+        }
+        assert!(hits > 300, "the test rays must hit something ({hits})");
+    }
+
+    #[test]
+    fn agrees_with_brute_force_at_unit_scale() {
+        check_against_brute_force(1.0, Vec3A::ZERO);
+    }
+
+    #[test]
+    fn agrees_with_brute_force_at_small_scale() {
+        check_against_brute_force(1e-3, Vec3A::ZERO);
+    }
+
+    #[test]
+    fn agrees_with_brute_force_at_large_scale_and_far_away() {
+        check_against_brute_force(1e6, Vec3A::ZERO);
+        check_against_brute_force(1.0, vec3a(1e6, -1e6, 1e6));
+    }
+
+    #[test]
+    fn finds_geometry_very_close_to_the_origin() {
+        // obvhs alone would skip nodes closer than 1e-4 (in direction units) to the origin.
+        let s = 1e-3;
+        let tri = Triangle::new(vec3a(0.0, 0.0, 0.0), vec3a(s, 0.0, 0.0), vec3a(0.0, s, 0.0));
+        let bvh = Bvh::build(&[tri], BvhPreset::Fast);
+        let o = vec3a(0.2 * s, 0.2 * s, 1e-7);
+        let hit = bvh
+            .closest(o, vec3a(0.0, 0.0, -1.0), f32::INFINITY)
+            .expect("hit");
+        assert!((hit.t - 1e-7).abs() < 1e-9);
+        assert!(bvh.occluded(o, vec3a(0.0, 0.0, -1.0), 1.0));
+    }
+
+    #[test]
+    fn empty_scene_hits_nothing() {
+        let bvh = Bvh::build(&[], BvhPreset::Fast);
+        assert!(bvh.closest(Vec3A::ZERO, Vec3A::X, f32::INFINITY).is_none());
+        assert!(!bvh.occluded(Vec3A::ZERO, Vec3A::X, f32::INFINITY));
+    }
+}

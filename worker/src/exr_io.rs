@@ -1,0 +1,216 @@
+//! OpenEXR output and input. The output holds the linear RGB mean (`sum / count`), the variance
+//! of that mean per channel (layer `variance`) so users can see the noise, and the sample count
+//! (channel `samples`). Files are written atomically: a temporary file in the same folder,
+//! fsync, rename, fsync of the folder — a reader never sees a half-written image.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use exr::prelude::*;
+
+use crate::film::Film;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExrError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Format { path: String, message: String },
+}
+
+/// Write `path` atomically: `write` fills a temporary file beside it, which is flushed,
+/// fsynced and renamed over `path`; then the folder is fsynced so the rename is durable.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::other("the output path names no file"))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let mut w = BufWriter::new(File::create(&tmp)?);
+        write(&mut w)?;
+        w.flush()?;
+        let file = w.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        drop(file);
+        std::fs::rename(&tmp, path)?;
+        if let Ok(d) = File::open(&dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Write the film's means, variance of the mean and sample counts to `path`, atomically.
+pub fn write_film(path: &Path, film: &Film) -> std::result::Result<(), ExrError> {
+    let shown = path.display().to_string();
+    let (w, h) = (film.width as usize, film.height as usize);
+    let n = w * h;
+    let mut mean = [
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    ];
+    let mut var = [
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    ];
+    let mut count = Vec::with_capacity(n);
+    for p in &film.pixels {
+        let m = p.mean();
+        let v = p.variance_of_mean();
+        for c in 0..3 {
+            // Means of finite samples are finite; the f32 cast could overflow only past 3e38.
+            mean[c].push((m[c] as f32).min(f32::MAX));
+            var[c].push((v[c] as f32).min(f32::MAX));
+        }
+        count.push(p.count.min(u32::MAX as u64) as u32);
+    }
+    let [r, g, b] = mean;
+    let [vr, vg, vb] = var;
+    let channels = AnyChannels::sort(SmallVec::from_vec(vec![
+        AnyChannel::new("R", FlatSamples::F32(r)),
+        AnyChannel::new("G", FlatSamples::F32(g)),
+        AnyChannel::new("B", FlatSamples::F32(b)),
+        AnyChannel::new("variance.R", FlatSamples::F32(vr)),
+        AnyChannel::new("variance.G", FlatSamples::F32(vg)),
+        AnyChannel::new("variance.B", FlatSamples::F32(vb)),
+        AnyChannel::new("samples", FlatSamples::U32(count)),
+    ]));
+    let layer = Layer::new(
+        (w, h),
+        LayerAttributes::default(),
+        Encoding::SMALL_LOSSLESS,
+        channels,
+    );
+    let image = Image::from_layer(layer);
+    write_atomically(path, |out| {
+        image
+            .write()
+            .to_buffered(out)
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    })
+    .map_err(|source| ExrError::Io {
+        path: shown,
+        source,
+    })
+}
+
+/// An image read back: linear RGB per pixel, row-major, plus the named extra channels.
+#[derive(Clone, Debug)]
+pub struct RgbImage {
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<[f32; 3]>,
+    /// Channel `samples` if present.
+    pub samples: Option<Vec<u32>>,
+    /// Layer `variance` if present.
+    pub variance: Option<Vec<[f32; 3]>>,
+}
+
+/// Read the R, G, B channels (and `samples`, `variance.*` if present) of an EXR's first layer.
+pub fn read_rgb(path: &Path) -> std::result::Result<RgbImage, ExrError> {
+    let shown = path.display().to_string();
+    let image = read_all_flat_layers_from_file(path).map_err(|e| ExrError::Format {
+        path: shown.clone(),
+        message: e.to_string(),
+    })?;
+    let layer = image.layer_data.first().ok_or_else(|| ExrError::Format {
+        path: shown.clone(),
+        message: "no layer".into(),
+    })?;
+    let size = layer.size;
+    let find = |name: &str| {
+        layer
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == name)
+    };
+    let channel = |name: &str| -> std::result::Result<Vec<f32>, ExrError> {
+        find(name)
+            .map(|c| c.sample_data.values_as_f32().collect())
+            .ok_or_else(|| ExrError::Format {
+                path: shown.clone(),
+                message: format!("no channel {name}"),
+            })
+    };
+    let zip3 = |r: Vec<f32>, g: Vec<f32>, b: Vec<f32>| -> Vec<[f32; 3]> {
+        r.into_iter()
+            .zip(g)
+            .zip(b)
+            .map(|((r, g), b)| [r, g, b])
+            .collect()
+    };
+    let rgb = zip3(channel("R")?, channel("G")?, channel("B")?);
+    let samples = find("samples").map(|c| match &c.sample_data {
+        FlatSamples::U32(v) => v.clone(),
+        other => other.values_as_f32().map(|x| x as u32).collect(),
+    });
+    let variance = match (
+        channel("variance.R"),
+        channel("variance.G"),
+        channel("variance.B"),
+    ) {
+        (Ok(r), Ok(g), Ok(b)) => Some(zip3(r, g, b)),
+        _ => None,
+    };
+    Ok(RgbImage {
+        width: size.0,
+        height: size.1,
+        rgb,
+        samples,
+        variance,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::film::PixelSum;
+
+    #[test]
+    fn film_round_trips_and_leaves_no_temporary_file() {
+        let dir = std::env::temp_dir().join(format!("tessera-exr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut film = Film::new(3, 2);
+        for (i, p) in film.pixels.iter_mut().enumerate() {
+            for k in 0..4 {
+                p.add_sample(glam::Vec3A::new(i as f32, k as f32, 0.25));
+            }
+        }
+        let path = dir.join("out.exr");
+        write_film(&path, &film).unwrap();
+        let back = read_rgb(&path).unwrap();
+        assert_eq!((back.width, back.height), (3, 2));
+        assert_eq!(back.rgb[4], [4.0, 1.5, 0.25]);
+        assert_eq!(back.samples.as_deref(), Some(&[4u32; 6][..]));
+        let v = PixelSum { ..film.pixels[0] }.variance_of_mean();
+        assert_eq!(back.variance.unwrap()[0][1], v[1] as f32);
+        let leftovers: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(leftovers.len(), 1, "{leftovers:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,293 @@
+//! Sample streams: every random number is a pure function of (seed, pixel, sample index,
+//! dimension), so any sample range of any pixel can be rendered anywhere and gives the same bits.
+//!
+//! Two samplers:
+//! - `independent`: each number is a hash of the four keys.
+//! - `sobol` (default): for each dimension (a 1D or 2D request), the first two dimensions of the
+//!   Sobol sequence at the sample index, Owen-scrambled with a seed hashed from (seed, pixel,
+//!   dimension) — Burley's hash-based nested uniform scrambling ("Practical Hash-based Owen
+//!   Scrambling", JCGT 2020) — at the sample index shuffled per dimension by the same kind of
+//!   scramble, which decorrelates the dimensions and keeps every power-of-two block a net. Every prefix of a pixel's samples whose length is a power of two is a
+//!   stratified (0,m,2)-net in each 2D request, while each single sample is still uniform and
+//!   independent across dimensions (independent scrambles of one point are independent), so the
+//!   estimator stays unbiased. The index is never permuted by a function of the total spp, so a render of
+//!   `[0, n)` is a prefix of a render of `[0, 2n)`.
+
+/// Which sample stream to draw from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SamplerKind {
+    Independent,
+    #[default]
+    Sobol,
+}
+
+impl SamplerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SamplerKind::Independent => "independent",
+            SamplerKind::Sobol => "sobol",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "independent" => Some(SamplerKind::Independent),
+            "sobol" => Some(SamplerKind::Sobol),
+            _ => None,
+        }
+    }
+}
+
+/// A 64-bit finaliser with full avalanche (splitmix64's).
+#[inline]
+pub fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// A u32's top 24 bits as a float in [0, 1).
+#[inline]
+fn to_unit(x: u32) -> f32 {
+    (x >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+}
+
+/// Laine and Karras's hash-based permutation: each bit is flipped depending on the lower bits
+/// only. Applied to bit-reversed values it is an Owen scramble.
+#[inline]
+fn laine_karras_permutation(mut x: u32, seed: u32) -> u32 {
+    x = x.wrapping_add(seed);
+    x ^= x.wrapping_mul(0x6c50_b47c);
+    x ^= x.wrapping_mul(0xb82f_1e52);
+    x ^= x.wrapping_mul(0xc7af_e638);
+    x ^= x.wrapping_mul(0x8d22_f6e6);
+    x
+}
+
+/// Owen scrambling of a 32-bit fixed-point value in [0, 1).
+#[inline]
+pub fn owen_scramble(x: u32, seed: u32) -> u32 {
+    laine_karras_permutation(x.reverse_bits(), seed).reverse_bits()
+}
+
+/// First Sobol dimension (van der Corput, base 2) of index `i`, as 32-bit fixed point.
+#[inline]
+pub fn sobol_dim0(i: u32) -> u32 {
+    i.reverse_bits()
+}
+
+/// Direction numbers of the second Sobol dimension (primitive polynomial x + 1):
+/// `v₀ = 2³¹`, `v_k = v_{k−1} ⊕ (v_{k−1} >> 1)`.
+const SOBOL_DIM1_DIRECTIONS: [u32; 32] = {
+    let mut v = [0u32; 32];
+    v[0] = 1 << 31;
+    let mut k = 1;
+    while k < 32 {
+        v[k] = v[k - 1] ^ (v[k - 1] >> 1);
+        k += 1;
+    }
+    v
+};
+
+/// `SOBOL_DIM1_BYTES[k][b]`: the XOR of the direction numbers of the bits set in byte `b` of
+/// byte position `k` of the index (the generator matrix applied a byte at a time).
+const SOBOL_DIM1_BYTES: [[u32; 256]; 4] = {
+    let mut t = [[0u32; 256]; 4];
+    let mut k = 0;
+    while k < 4 {
+        let mut b = 0;
+        while b < 256 {
+            let mut x = 0;
+            let mut bit = 0;
+            while bit < 8 {
+                if b & (1 << bit) != 0 {
+                    x ^= SOBOL_DIM1_DIRECTIONS[k * 8 + bit];
+                }
+                bit += 1;
+            }
+            t[k][b] = x;
+            b += 1;
+        }
+        k += 1;
+    }
+    t
+};
+
+/// Second Sobol dimension of index `i`, as 32-bit fixed point.
+#[inline]
+pub fn sobol_dim1(i: u32) -> u32 {
+    let b = i.to_le_bytes();
+    SOBOL_DIM1_BYTES[0][b[0] as usize]
+        ^ SOBOL_DIM1_BYTES[1][b[1] as usize]
+        ^ SOBOL_DIM1_BYTES[2][b[2] as usize]
+        ^ SOBOL_DIM1_BYTES[3][b[3] as usize]
+}
+
+/// `owen_scramble(sobol_dim0(i), seed)`, with the two bit reversals that cancel removed.
+#[inline]
+fn scrambled_dim0(i: u32, seed: u32) -> u32 {
+    laine_karras_permutation(i, seed).reverse_bits()
+}
+
+/// The stream of one sample of one pixel. Dimensions are consumed in call order; the
+/// integrator draws them in a fixed order whatever a path hits.
+#[derive(Clone, Debug)]
+pub struct Sampler {
+    kind: SamplerKind,
+    /// Hash of (seed, pixel): every dimension's numbers derive from it.
+    base: u64,
+    index: u32,
+    dimension: u32,
+}
+
+impl Sampler {
+    pub fn new(kind: SamplerKind, seed: u64, pixel: u64, index: u32) -> Self {
+        let base = mix64(mix64(seed ^ 0x9e37_79b9_7f4a_7c15) ^ pixel);
+        Sampler {
+            kind,
+            base,
+            index,
+            dimension: 0,
+        }
+    }
+
+    /// 64 hashed bits for the next dimension. For `sobol` they do not depend on the sample index
+    /// (they are the dimension's scrambles); for `independent` they do.
+    #[inline]
+    fn next_hash(&mut self) -> u64 {
+        let d = self.dimension as u64;
+        self.dimension += 1;
+        match self.kind {
+            SamplerKind::Independent => mix64(
+                mix64(self.base ^ (self.index as u64).wrapping_mul(0xd1b5_4a32_d192_ed03)) ^ d,
+            ),
+            SamplerKind::Sobol => mix64(self.base ^ d.wrapping_mul(0xaf25_1af3_b0f0_25b5)),
+        }
+    }
+
+    /// The sample index shuffled for this dimension by a nested uniform (Owen) scramble of its
+    /// bits: each bit flips depending on the higher ones only, so every aligned power-of-two block
+    /// of indices maps to a block of the same size, and nets stay nets. It decorrelates the
+    /// dimensions, which otherwise would all follow the same point order.
+    #[inline]
+    fn shuffled_index(&self, seed: u32) -> u32 {
+        owen_scramble(self.index, seed)
+    }
+
+    /// One number in [0, 1).
+    #[inline]
+    pub fn get_1d(&mut self) -> f32 {
+        let h = self.next_hash();
+        match self.kind {
+            SamplerKind::Independent => to_unit(h as u32),
+            SamplerKind::Sobol => {
+                let i = self.shuffled_index((h >> 32) as u32);
+                to_unit(scrambled_dim0(i, h as u32))
+            }
+        }
+    }
+
+    /// Two numbers in [0, 1).
+    #[inline]
+    pub fn get_2d(&mut self) -> (f32, f32) {
+        let h = self.next_hash();
+        match self.kind {
+            SamplerKind::Independent => (to_unit(h as u32), to_unit((h >> 32) as u32)),
+            SamplerKind::Sobol => {
+                let i = self.shuffled_index((h >> 32) as u32);
+                let h2 = mix64(h);
+                (
+                    to_unit(scrambled_dim0(i, h as u32)),
+                    to_unit(owen_scramble(sobol_dim1(i), h2 as u32)),
+                )
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sobol_dim1_tables_match_the_bitwise_definition() {
+        for i in [0u32, 1, 2, 3, 255, 256, 0xdead_beef, u32::MAX, 1 << 31] {
+            let mut x = 0;
+            for (k, v) in SOBOL_DIM1_DIRECTIONS.iter().enumerate() {
+                if i & (1 << k) != 0 {
+                    x ^= v;
+                }
+            }
+            assert_eq!(sobol_dim1(i), x, "index {i}");
+        }
+    }
+
+    #[test]
+    fn sobol_dim1_matches_known_values() {
+        // Sobol's second dimension in natural (not Gray-code) index order.
+        let expect = [0.0, 0.5, 0.75, 0.25, 0.625, 0.125, 0.375, 0.875];
+        for (i, e) in expect.iter().enumerate() {
+            let x = sobol_dim1(i as u32) as f64 / 2f64.powi(32);
+            assert_eq!(x, *e, "index {i}");
+        }
+    }
+
+    #[test]
+    fn scrambled_prefixes_are_stratified_nets() {
+        // Every power-of-two prefix of a 2D request is a (0,m,2)-net: with 2^m points each
+        // elementary interval of area 2^-m holds exactly one point.
+        for m in 1..=8u32 {
+            let n = 1usize << m;
+            for split in 0..=m {
+                let (bx, by) = (1usize << split, 1usize << (m - split));
+                let mut seen = vec![0u8; n];
+                for i in 0..n {
+                    let mut s = Sampler::new(SamplerKind::Sobol, 3, 17, i as u32);
+                    s.get_1d();
+                    let (u, v) = s.get_2d();
+                    let cell = (u * bx as f32) as usize * by + (v * by as f32) as usize;
+                    seen[cell] += 1;
+                }
+                assert!(seen.iter().all(|&c| c == 1), "m={m} split={split}");
+            }
+        }
+    }
+
+    #[test]
+    fn streams_are_pure_functions_of_their_keys() {
+        let draw = |kind, index| {
+            let mut s = Sampler::new(kind, 5, 1234, index);
+            (s.get_1d(), s.get_2d(), s.get_1d())
+        };
+        for kind in [SamplerKind::Independent, SamplerKind::Sobol] {
+            assert_eq!(draw(kind, 9), draw(kind, 9));
+            assert_ne!(draw(kind, 9), draw(kind, 10));
+        }
+    }
+
+    #[test]
+    fn both_samplers_have_uniform_means() {
+        // Mean of 4096 draws of 8 dimensions: 0.5 within 5 standard errors (1/sqrt(12 n)).
+        for kind in [SamplerKind::Independent, SamplerKind::Sobol] {
+            let n = 4096;
+            let mut sums = [0.0f64; 8];
+            for pixel in 0..4u64 {
+                for i in 0..n {
+                    let mut s = Sampler::new(kind, 1, pixel, i);
+                    for (d, sum) in sums.iter_mut().enumerate() {
+                        let x = if d % 2 == 0 { s.get_1d() } else { s.get_2d().1 };
+                        assert!((0.0..1.0).contains(&x));
+                        *sum += x as f64;
+                    }
+                }
+            }
+            let count = (4 * n) as f64;
+            let se = (1.0 / (12.0 * count)).sqrt();
+            for (d, sum) in sums.iter().enumerate() {
+                let z = (sum / count - 0.5) / se;
+                assert!(z.abs() < 5.0, "{kind:?} dimension {d}: z = {z}");
+            }
+        }
+    }
+}
