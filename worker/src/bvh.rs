@@ -19,7 +19,7 @@ use obvhs::{
     ray::{Ray, RayHit},
 };
 
-use crate::geometry::{PreparedRay, Triangle};
+use crate::geometry::{PreparedRay, Triangle, TriangleSoa};
 
 /// Which obvhs build preset to use (the benchmark compares them).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -54,7 +54,7 @@ pub struct Hit {
 pub struct Bvh {
     cwbvh: Option<CwBvh>,
     /// The triangles in BVH leaf order, so a leaf's primitive id indexes them directly.
-    tris: Vec<Triangle>,
+    tris: Vec<TriangleSoa>,
     /// BVH order → index in the caller's slice.
     order: Vec<u32>,
     /// The exact power of two that scales directions handed to obvhs (see the module docs).
@@ -100,7 +100,10 @@ impl Bvh {
             .collect();
         let cwbvh = build_cwbvh_from_tris(&obvhs_tris, preset.params(), &mut Duration::default());
         let order = cwbvh.primitive_indices.clone();
-        let tris = order.iter().map(|&i| triangles[i as usize]).collect();
+        let tris = order
+            .iter()
+            .map(|&i| TriangleSoa::from(&triangles[i as usize]))
+            .collect();
         Bvh {
             cwbvh: Some(cwbvh),
             tris,

@@ -7,7 +7,7 @@
 //! misses both of its triangles, and a conservative bound on the rounding error of the hit point
 //! so that a ray leaving a surface never hits that surface again, at any scene scale.
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec3Swizzles};
 
 /// `γ(n) = n ε / (1 − n ε)`, with `ε` half an ulp of 1: the bound on the relative rounding error
 /// of `n` chained floating-point operations (pbrt-v4, section 6.8).
@@ -62,6 +62,8 @@ pub struct TriangleHit {
 pub struct PreparedRay {
     pub origin: Vec3A,
     pub direction: Vec3A,
+    /// The origin's coordinates in the permuted order (kx, ky, kz).
+    origin_permuted: [f32; 3],
     kx: usize,
     ky: usize,
     kz: usize,
@@ -87,6 +89,7 @@ impl PreparedRay {
         PreparedRay {
             origin,
             direction,
+            origin_permuted: [origin[kx], origin[ky], origin[kz]],
             kx,
             ky,
             kz,
@@ -220,6 +223,89 @@ impl Triangle {
     }
 }
 
+/// A triangle stored coordinate by coordinate (`c[axis]` holds that coordinate of the three
+/// vertices), so the watertight test transforms all three vertices in one SIMD operation each.
+/// The BVH keeps its triangles in this form.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriangleSoa {
+    c: [Vec3A; 3],
+}
+
+impl From<&Triangle> for TriangleSoa {
+    fn from(t: &Triangle) -> Self {
+        let [a, b, c] = t.p;
+        TriangleSoa {
+            c: [
+                Vec3A::new(a.x, b.x, c.x),
+                Vec3A::new(a.y, b.y, c.y),
+                Vec3A::new(a.z, b.z, c.z),
+            ],
+        }
+    }
+}
+
+impl TriangleSoa {
+    /// The same watertight test as [`Triangle::intersect`], with the same arithmetic on each
+    /// vertex and edge (so the same answers), three vertices at a time.
+    #[inline]
+    pub fn intersect(&self, ray: &PreparedRay, t_max: f32) -> Option<TriangleHit> {
+        let [ox, oy, oz] = ray.origin_permuted;
+        let x = self.c[ray.kx] - Vec3A::splat(ox);
+        let y = self.c[ray.ky] - Vec3A::splat(oy);
+        let z = self.c[ray.kz] - Vec3A::splat(oz);
+        let px = x + Vec3A::splat(ray.sx) * z;
+        let py = y + Vec3A::splat(ray.sy) * z;
+        // (e0, e1, e2) = a.x b.y − a.y b.x with a = (p1, p2, p0), b = (p2, p0, p1).
+        let (ax, ay, bx, by) = (px.yzx(), py.yzx(), px.zxy(), py.zxy());
+        let mut e = ax * by - ay * bx;
+        if e.cmpeq(Vec3A::ZERO).any() {
+            let edge_f64 = |ax: f32, by: f32, ay: f32, bx: f32| -> f32 {
+                (ax as f64 * by as f64 - ay as f64 * bx as f64) as f32
+            };
+            e = Vec3A::new(
+                edge_f64(ax.x, by.x, ay.x, bx.x),
+                edge_f64(ax.y, by.y, ay.y, bx.y),
+                edge_f64(ax.z, by.z, ay.z, bx.z),
+            );
+        }
+        if e.cmplt(Vec3A::ZERO).any() && e.cmpgt(Vec3A::ZERO).any() {
+            return None;
+        }
+        let det = e.x + e.y + e.z;
+        if det == 0.0 {
+            return None;
+        }
+        let zs = z * ray.sz;
+        let t_scaled = e.x * zs.x + e.y * zs.y + e.z * zs.z;
+        if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
+            return None;
+        }
+        if det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det) {
+            return None;
+        }
+        let inv_det = 1.0 / det;
+        let t = t_scaled * inv_det;
+        let max_zt = zs.abs().max_element();
+        let delta_z = gamma(3) * max_zt;
+        let max_xt = px.abs().max_element();
+        let max_yt = py.abs().max_element();
+        let delta_x = gamma(5) * (max_xt + max_zt);
+        let delta_y = gamma(5) * (max_yt + max_zt);
+        let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+        let max_e = e.abs().max_element();
+        let delta_t =
+            3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
+        if t <= delta_t || !(t < t_max) {
+            return None;
+        }
+        let b = e * inv_det;
+        Some(TriangleHit {
+            t,
+            b: [b.x, b.y, b.z],
+        })
+    }
+}
+
 /// Move a ray origin `p` (with coordinate error bound `p_error`) off its surface (unit normal
 /// `n`) to the side that `w` points to, far enough that the error bound cannot put it back on
 /// the surface, and round away from it (pbrt-v4's `OffsetRayOrigin`).
@@ -275,6 +361,37 @@ mod tests {
     }
 
     #[test]
+    fn soa_test_gives_the_same_answers() {
+        let mut seed = 1u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32) / (1u64 << 24) as f32 - 0.5
+        };
+        for _ in 0..20000 {
+            let tri = Triangle::new(
+                vec3a(next(), next(), next()),
+                vec3a(next(), next(), next()),
+                vec3a(next(), next(), next()),
+            );
+            let ray = PreparedRay::new(
+                vec3a(next(), next(), next()) * 3.0,
+                vec3a(next(), next(), next()),
+            );
+            let t_max = if next() > 0.0 {
+                f32::INFINITY
+            } else {
+                next() + 0.5
+            };
+            assert_eq!(
+                tri.intersect(&ray, t_max),
+                TriangleSoa::from(&tri).intersect(&ray, t_max)
+            );
+        }
+    }
+
+    #[test]
     fn shared_edge_is_watertight() {
         // Two triangles sharing the diagonal of a square; rays aimed exactly at the diagonal.
         let a = vec3a(0.1, 0.3, 0.0);
@@ -290,6 +407,16 @@ mod tests {
             let ray = PreparedRay::new(origin, target - origin);
             let hit = t1.intersect(&ray, f32::INFINITY).is_some()
                 || t2.intersect(&ray, f32::INFINITY).is_some();
+            let hit_soa = TriangleSoa::from(&t1)
+                .intersect(&ray, f32::INFINITY)
+                .is_some()
+                || TriangleSoa::from(&t2)
+                    .intersect(&ray, f32::INFINITY)
+                    .is_some();
+            assert!(
+                hit_soa,
+                "SoA: ray through the shared edge at s = {s} leaked"
+            );
             assert!(hit, "ray through the shared edge at s = {s} leaked");
         }
     }

@@ -10,8 +10,9 @@ use crate::light::LightSampler;
 use crate::sampler::Sampler;
 use crate::scene::{RenderSettings, Scene};
 
-/// Vertices (path segments) before Russian roulette may end a path.
-pub const RR_START_DEPTH: u32 = 3;
+/// Path segments before Russian roulette may end a path (Mitsuba's `rr_depth` default; measured
+/// best for efficiency among 3, 4, 5, 7, 10 on the Cornell box).
+pub const RR_START_DEPTH: u32 = 5;
 /// Bounds of the survival probability `P` (so even bright paths end: finite cost).
 pub const RR_MIN: f32 = 0.05;
 pub const RR_MAX: f32 = 0.95;

@@ -30,6 +30,8 @@ pub struct LightSampler {
     kind: LightSamplerKind,
     /// Cumulative flux of the emitters (for `power`); `cdf[i]` = Σ_{j ≤ i} Φ_j.
     cdf: Vec<f64>,
+    /// `Φ_i / ΣΦ` (the `power` pmf).
+    power_pmf: Vec<f32>,
 }
 
 impl LightSampler {
@@ -42,7 +44,15 @@ impl LightSampler {
                 total
             })
             .collect();
-        LightSampler { kind, cdf }
+        let power_pmf = emitters
+            .iter()
+            .map(|e| (e.power as f64 / total) as f32)
+            .collect();
+        LightSampler {
+            kind,
+            cdf,
+            power_pmf,
+        }
     }
 
     pub fn kind(&self) -> LightSamplerKind {
@@ -71,7 +81,7 @@ impl LightSampler {
                 let i = self.cdf.partition_point(|&c| c <= target).min(count - 1);
                 Some(LightChoice {
                     emitter: i,
-                    pmf: (emitters[i].power as f64 / total) as f32,
+                    pmf: self.power_pmf[i],
                 })
             }
             LightSamplerKind::Spatial => {
@@ -107,9 +117,7 @@ impl LightSampler {
     pub fn pmf(&self, emitters: &[Emitter], p: Vec3A, n: Vec3A, s: usize) -> f32 {
         match self.kind {
             LightSamplerKind::Uniform => 1.0 / emitters.len() as f32,
-            LightSamplerKind::Power => {
-                (emitters[s].power as f64 / self.cdf.last().copied().unwrap_or(1.0)) as f32
-            }
+            LightSamplerKind::Power => self.power_pmf[s],
             LightSamplerKind::Spatial => {
                 let total: f32 = emitters.iter().map(|e| spatial_weight(e, p, n)).sum();
                 if total > 0.0 {

@@ -130,6 +130,33 @@ fn scrambled_dim0(i: u32, seed: u32) -> u32 {
     laine_karras_permutation(i, seed).reverse_bits()
 }
 
+/// `SOBOL_DIM1_BYTES` with every entry bit-reversed: looking them up gives
+/// `sobol_dim1(i).reverse_bits()` directly (reversal is linear over XOR).
+const SOBOL_DIM1_BYTES_REVERSED: [[u32; 256]; 4] = {
+    let mut t = SOBOL_DIM1_BYTES;
+    let mut k = 0;
+    while k < 4 {
+        let mut b = 0;
+        while b < 256 {
+            t[k][b] = t[k][b].reverse_bits();
+            b += 1;
+        }
+        k += 1;
+    }
+    t
+};
+
+/// `owen_scramble(sobol_dim1(i), seed)` with one bit reversal instead of three.
+#[inline]
+fn scrambled_dim1(i: u32, seed: u32) -> u32 {
+    let b = i.to_le_bytes();
+    let reversed = SOBOL_DIM1_BYTES_REVERSED[0][b[0] as usize]
+        ^ SOBOL_DIM1_BYTES_REVERSED[1][b[1] as usize]
+        ^ SOBOL_DIM1_BYTES_REVERSED[2][b[2] as usize]
+        ^ SOBOL_DIM1_BYTES_REVERSED[3][b[3] as usize];
+    laine_karras_permutation(reversed, seed).reverse_bits()
+}
+
 /// The stream of one sample of one pixel. Dimensions are consumed in call order; the
 /// integrator draws them in a fixed order whatever a path hits.
 #[derive(Clone, Debug)]
@@ -138,6 +165,8 @@ pub struct Sampler {
     /// Hash of (seed, pixel): every dimension's numbers derive from it.
     base: u64,
     index: u32,
+    /// `index.reverse_bits()`, computed once for all dimensions.
+    index_reversed: u32,
     dimension: u32,
 }
 
@@ -148,6 +177,7 @@ impl Sampler {
             kind,
             base,
             index,
+            index_reversed: index.reverse_bits(),
             dimension: 0,
         }
     }
@@ -172,7 +202,7 @@ impl Sampler {
     /// dimensions, which otherwise would all follow the same point order.
     #[inline]
     fn shuffled_index(&self, seed: u32) -> u32 {
-        owen_scramble(self.index, seed)
+        laine_karras_permutation(self.index_reversed, seed).reverse_bits()
     }
 
     /// One number in [0, 1).
@@ -196,10 +226,10 @@ impl Sampler {
             SamplerKind::Independent => (to_unit(h as u32), to_unit((h >> 32) as u32)),
             SamplerKind::Sobol => {
                 let i = self.shuffled_index((h >> 32) as u32);
-                let h2 = mix64(h);
+                let seed_y = (h.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 32) as u32;
                 (
                     to_unit(scrambled_dim0(i, h as u32)),
-                    to_unit(owen_scramble(sobol_dim1(i), h2 as u32)),
+                    to_unit(scrambled_dim1(i, seed_y)),
                 )
             }
         }
@@ -220,6 +250,16 @@ mod tests {
                 }
             }
             assert_eq!(sobol_dim1(i), x, "index {i}");
+        }
+    }
+
+    #[test]
+    fn shortcuts_equal_the_plain_owen_scrambles() {
+        for (i, seed) in [(0u32, 1u32), (5, 77), (1234, 0xdead_beef), (u32::MAX, 3)] {
+            assert_eq!(scrambled_dim0(i, seed), owen_scramble(sobol_dim0(i), seed));
+            assert_eq!(scrambled_dim1(i, seed), owen_scramble(sobol_dim1(i), seed));
+            let s = Sampler::new(SamplerKind::Sobol, 0, 0, i);
+            assert_eq!(s.shuffled_index(seed), owen_scramble(i, seed));
         }
     }
 
