@@ -1,17 +1,18 @@
 //! `tessera`: the command line. Thin: parse arguments, set up output, call into the crates.
 
 mod bench;
+mod farm;
 mod metrics;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use tessera_worker::integrator::PathStats;
 use tessera_worker::render::{DEFAULT_TILE, render_film};
-use tessera_worker::{Bundle, Film, LightSamplerKind, RenderSettings, SamplerKind, Scene, exr_io};
+use tessera_worker::{Bundle, Film, LightSamplerKind, RenderSettings, SamplerKind, Scene};
 
 #[derive(Parser)]
 #[command(
@@ -26,8 +27,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Render a scene on this machine to an OpenEXR file.
+    /// Render a scene on this machine to an OpenEXR file (an in-process coordinator and worker).
     Render(RenderArgs),
+    /// Serve a job to workers and merge their results into an OpenEXR file.
+    Coordinator(farm::CoordinatorArgs),
+    /// Render batches for a coordinator.
+    Worker(farm::WorkerArgs),
     /// Print speed and error figures for a scene (Mrays/s, Msamples/s, path length, efficiency).
     Bench(bench::BenchArgs),
 }
@@ -83,6 +88,8 @@ struct RenderArgs {
     output: Option<PathBuf>,
     #[command(flatten)]
     settings: SettingsArgs,
+    #[command(flatten)]
+    plan: farm::PlanArgs,
     /// Render threads. Default: all cores.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     threads: Option<u32>,
@@ -98,8 +105,8 @@ fn parse_sampler(s: &str) -> Result<SamplerKind, String> {
         .ok_or_else(|| format!("unknown sampler {s:?}; expected sobol | independent"))
 }
 
-/// Load a scene from a file, or the embedded default; print its warnings.
-pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
+/// Read a scene's bundle from a file, or the embedded default, and load it; print its warnings.
+pub fn load_bundle_and_scene(path: Option<&Path>) -> Result<(Bundle, Scene)> {
     let bundle = match path {
         Some(p) => Bundle::from_path(p)?,
         None => Bundle::embedded_default(),
@@ -108,7 +115,11 @@ pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
-    Ok(scene)
+    Ok((bundle, scene))
+}
+
+pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
+    Ok(load_bundle_and_scene(path)?.1)
 }
 
 /// A rayon pool with `threads` threads (all cores if `None`).
@@ -149,44 +160,18 @@ pub fn render_with_progress(
     (film, stats, start.elapsed().as_secs_f64())
 }
 
-fn render(args: RenderArgs) -> Result<()> {
-    let scene = load_scene(args.scene.as_deref())?;
-    let settings = args.settings.apply(scene.settings);
-    if settings.spp == 0 {
-        bail!("--spp must be at least 1");
-    }
-    let output = args
-        .output
-        .unwrap_or_else(|| PathBuf::from(format!("{}.exr", scene.name)));
-    let pool = thread_pool(args.threads)?;
-    let (film, stats, secs) = render_with_progress(&scene, &settings, &pool, true);
-    exr_io::write_film(&output, &film)?;
-    if stats.non_finite > 0 {
-        eprintln!(
-            "warning: {} sample(s) were not finite and were counted as black",
-            stats.non_finite
-        );
-    }
-    eprintln!(
-        "rendered {}: {}x{}, {} spp, {} light sampler, {} sampler, {:.2} s, {:.2} Msamples/s, {:.2} Mrays/s, {} threads",
-        output.display(),
-        scene.width,
-        scene.height,
-        settings.spp,
-        settings.light_sampler.name(),
-        settings.sampler.name(),
-        secs,
-        stats.paths as f64 / secs / 1e6,
-        stats.rays as f64 / secs / 1e6,
-        pool.current_num_threads(),
-    );
-    Ok(())
-}
-
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Render(a) => render(a),
+        Command::Render(a) => farm::render(
+            a.scene.as_deref(),
+            &a.settings,
+            &a.plan,
+            a.output,
+            a.threads,
+        ),
+        Command::Coordinator(a) => farm::coordinator(a),
+        Command::Worker(a) => farm::worker(a),
         Command::Bench(a) => bench::run(a),
     };
     if let Err(e) = result {

@@ -1,5 +1,6 @@
 //! tessera's estimator: everything a worker needs to turn (scene, settings, tile, sample range)
-//! into per-pixel sample sums. No module here imports tokio, tonic or prost.
+//! into per-pixel sample sums, and (`remote`, the only module that speaks gRPC) the loop that
+//! gets that work from a coordinator. The rendering modules import no tokio, tonic or prost.
 //!
 //! The math is in `shared/ESTIMATOR.md`; `ARCHITECTURE.md` at the repository root maps the
 //! modules.
@@ -14,9 +15,11 @@ pub mod film;
 pub mod geometry;
 pub mod integrator;
 pub mod light;
+pub mod remote;
 pub mod render;
 pub mod sampler;
 pub mod scene;
+pub mod wire;
 
 pub use film::{Film, PixelSum, Tile};
 pub use light::LightSamplerKind;

@@ -93,6 +93,29 @@ impl Bundle {
     pub fn file(&self, path: &str) -> Option<&[u8]> {
         self.files.get(path).map(Vec::as_slice)
     }
+
+    /// SHA-256 of the bundle's canonical encoding (the scene file's path, then every file by
+    /// path order, each length-prefixed): the content address the farm fetches it by.
+    pub fn content_hash(&self) -> [u8; 32] {
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        let mut put = |bytes: &[u8]| {
+            h.update((bytes.len() as u64).to_le_bytes());
+            h.update(bytes);
+        };
+        put(b"tessera-bundle-v1");
+        put(self.scene_file.as_bytes());
+        for (path, contents) in &self.files {
+            put(path.as_bytes());
+            put(contents);
+        }
+        h.finalize().into()
+    }
+
+    /// Total size of the files, in bytes.
+    pub fn size(&self) -> usize {
+        self.files.values().map(Vec::len).sum()
+    }
 }
 
 fn read(dir: &Path, rel: &str, referenced_by: &str) -> Result<Vec<u8>, SceneError> {
@@ -187,6 +210,15 @@ mod tests {
             mtllibs(b"# x\nmtllib a.mtl b.mtl\nv 0 0 0\n"),
             vec!["a.mtl", "b.mtl"]
         );
+    }
+
+    #[test]
+    fn content_hash_changes_with_any_byte() {
+        let a = Bundle::embedded_default();
+        let mut b = a.clone();
+        assert_eq!(a.content_hash(), b.content_hash());
+        b.files.get_mut("cornell-box.mtl").unwrap().push(b' ');
+        assert_ne!(a.content_hash(), b.content_hash());
     }
 
     #[test]

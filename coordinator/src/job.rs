@@ -1,0 +1,551 @@
+//! The coordinator's state machine for one job: the queue of batches, leases, workers, and the
+//! merged film. No networking here; time is passed in, so every rule is testable.
+//!
+//! Rules:
+//! - Batches are handed out pass-major. A lease is sized to about [`LEASE_TARGET`] of the
+//!   worker's own measured throughput.
+//! - A lease lives while its worker does: every call from the worker (heartbeats above all)
+//!   extends it; a worker silent for [`WORKER_TIMEOUT`] is lost and its leases go back to the
+//!   front of the queue.
+//! - Near the end, an idle worker may get a duplicate of an outstanding batch (a backup task);
+//!   the first result wins. Results are deterministic, so the duplicate is harmless.
+//! - A result is merged once; a late or duplicate one is dropped and counted. A result from a
+//!   worker that never held the batch, or with bad sums, is rejected and never merged.
+//! - Sums are integers, so merging in arrival order gives the same bits as any other order.
+
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::time::{Duration, Instant};
+
+use tessera_worker::Film;
+use tessera_worker::integrator::PathStats;
+use tessera_worker::wire::{SumsError, decode_sums};
+
+use crate::plan::{BatchId, Plan};
+
+/// How much work one lease aims to hold, at the worker's measured throughput.
+pub const LEASE_TARGET: Duration = Duration::from_millis(1500);
+/// A worker that has not called for this long is lost; its leases expire.
+pub const WORKER_TIMEOUT: Duration = Duration::from_secs(5);
+/// The most batches one lease may hold.
+pub const MAX_LEASE_BATCHES: usize = 4096;
+/// How many workers may hold the same outstanding batch (the original and one backup).
+const MAX_HOLDERS: usize = 2;
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RequestError {
+    #[error("unknown worker id {0:?} (join first)")]
+    UnknownWorker(String),
+    #[error("batch (tile {}, pass {}) does not exist in this job", .0.tile, .0.pass)]
+    NoSuchBatch(BatchId),
+    #[error("batch (tile {}, pass {}) was never leased to this worker", .0.tile, .0.pass)]
+    NotLeased(BatchId),
+    #[error("batch (tile {}, pass {}): {}", .0.tile, .0.pass, .1)]
+    BadSums(BatchId, SumsError),
+}
+
+#[derive(Debug)]
+struct Worker {
+    name: String,
+    address: String,
+    last_seen: Instant,
+    /// Batches this worker holds a lease on.
+    leased: HashSet<BatchId>,
+    samples_per_second: f64,
+    told_done: bool,
+}
+
+/// What a submission did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SubmitOutcome {
+    Merged,
+    /// The batch was merged already: dropped.
+    Duplicate,
+}
+
+/// A lease handed out.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LeaseOutcome {
+    pub batches: Vec<BatchId>,
+    pub job_done: bool,
+}
+
+/// Counters for the report.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct JobCounters {
+    pub merged: u64,
+    pub duplicates_dropped: u64,
+    pub rejected: u64,
+    pub leases_expired: u64,
+    pub backups_issued: u64,
+    pub samples_merged: u64,
+}
+
+pub struct JobState {
+    plan: Plan,
+    film: Film,
+    /// Batches waiting for a worker, in hand-out order.
+    queue: VecDeque<BatchId>,
+    /// Outstanding batch → (workers holding it, when it was first leased).
+    outstanding: HashMap<BatchId, (Vec<String>, Instant)>,
+    /// Batch → every worker that ever held it and has not yet delivered it.
+    ever_held: HashMap<BatchId, Vec<String>>,
+    merged: Vec<bool>,
+    workers: HashMap<String, Worker>,
+    next_worker: u64,
+    counters: JobCounters,
+    stats: PathStats,
+    /// Log lines for the caller to print (joins, losses, expiries, rejections).
+    events: Vec<String>,
+}
+
+impl JobState {
+    /// A job over `width × height` pixels; `merged` lists batches already done (with their sums
+    /// already in `film`), e.g. recovered from a journal.
+    pub fn new(plan: Plan, film: Film, merged: &HashSet<BatchId>) -> JobState {
+        let mut done = vec![false; plan.batch_count()];
+        for b in merged {
+            if plan.contains(*b) {
+                done[plan.index(*b)] = true;
+            }
+        }
+        let queue = plan.order().filter(|b| !done[plan.index(*b)]).collect();
+        let counters = JobCounters {
+            merged: done.iter().filter(|d| **d).count() as u64,
+            samples_merged: merged
+                .iter()
+                .filter(|b| plan.contains(**b))
+                .map(|b| plan.batch_samples(*b))
+                .sum(),
+            ..Default::default()
+        };
+        JobState {
+            plan,
+            film,
+            queue,
+            outstanding: HashMap::new(),
+            ever_held: HashMap::new(),
+            merged: done,
+            workers: HashMap::new(),
+            next_worker: 1,
+            counters,
+            stats: PathStats::default(),
+            events: Vec::new(),
+        }
+    }
+
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    pub fn film(&self) -> &Film {
+        &self.film
+    }
+
+    pub fn counters(&self) -> JobCounters {
+        self.counters
+    }
+
+    pub fn stats(&self) -> PathStats {
+        self.stats
+    }
+
+    pub fn is_complete(&self) -> bool {
+        self.counters.merged as usize == self.plan.batch_count()
+    }
+
+    pub fn total_samples(&self) -> u64 {
+        self.plan
+            .tiles
+            .iter()
+            .map(|t| t.pixel_count() as u64)
+            .sum::<u64>()
+            * self.plan.spp as u64
+    }
+
+    pub fn worker_count(&self) -> usize {
+        self.workers.len()
+    }
+
+    /// Whether every worker still known has been told that the job is done.
+    pub fn all_told_done(&self) -> bool {
+        self.workers.values().all(|w| w.told_done)
+    }
+
+    pub fn take_events(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// A new worker joins; returns its id.
+    pub fn join(&mut self, name: &str, address: &str, now: Instant) -> String {
+        let id = format!("w{}", self.next_worker);
+        self.next_worker += 1;
+        self.events
+            .push(format!("worker {id} ({name}, {address}) joined"));
+        self.workers.insert(
+            id.clone(),
+            Worker {
+                name: name.to_string(),
+                address: address.to_string(),
+                last_seen: now,
+                leased: HashSet::new(),
+                samples_per_second: 0.0,
+                told_done: false,
+            },
+        );
+        id
+    }
+
+    fn touch(&mut self, worker: &str, now: Instant) -> Result<&mut Worker, RequestError> {
+        let w = self
+            .workers
+            .get_mut(worker)
+            .ok_or_else(|| RequestError::UnknownWorker(worker.to_string()))?;
+        w.last_seen = now;
+        Ok(w)
+    }
+
+    /// Extend the worker's leases; returns whether the job is done.
+    pub fn heartbeat(&mut self, worker: &str, now: Instant) -> Result<bool, RequestError> {
+        let done = self.is_complete();
+        let w = self.touch(worker, now)?;
+        w.told_done |= done;
+        Ok(done)
+    }
+
+    /// Hand `worker` about [`LEASE_TARGET`] of work at `samples_per_second` (its own measure;
+    /// with none yet, one batch per thread it said it has... or 2 batches).
+    pub fn lease(
+        &mut self,
+        worker: &str,
+        samples_per_second: f64,
+        now: Instant,
+    ) -> Result<LeaseOutcome, RequestError> {
+        let done = self.is_complete();
+        let w = self.touch(worker, now)?;
+        if done {
+            w.told_done = true;
+            return Ok(LeaseOutcome {
+                batches: Vec::new(),
+                job_done: true,
+            });
+        }
+        if samples_per_second.is_finite() && samples_per_second > 0.0 {
+            w.samples_per_second = samples_per_second;
+        }
+        let budget = w.samples_per_second * LEASE_TARGET.as_secs_f64();
+        let mut batches = Vec::new();
+        let mut samples = 0.0;
+        while batches.len() < MAX_LEASE_BATCHES && (batches.len() < 2 || samples < budget) {
+            let Some(b) = self.queue.pop_front() else {
+                break;
+            };
+            samples += self.plan.batch_samples(b) as f64;
+            batches.push(b);
+        }
+        if batches.is_empty() {
+            batches = self.backups_for(worker, 2);
+            self.counters.backups_issued += batches.len() as u64;
+        }
+        for b in &batches {
+            let entry = self
+                .outstanding
+                .entry(*b)
+                .or_insert_with(|| (Vec::new(), now));
+            entry.0.push(worker.to_string());
+            let held = self.ever_held.entry(*b).or_default();
+            if !held.iter().any(|h| h == worker) {
+                held.push(worker.to_string());
+            }
+        }
+        let w = self.workers.get_mut(worker).expect("touched above");
+        w.leased.extend(batches.iter().copied());
+        Ok(LeaseOutcome {
+            batches,
+            job_done: false,
+        })
+    }
+
+    /// Up to `n` outstanding batches `worker` does not hold, longest outstanding first, held by
+    /// fewer than [`MAX_HOLDERS`] workers: duplicates for an idle worker at the end of the job.
+    fn backups_for(&self, worker: &str, n: usize) -> Vec<BatchId> {
+        let mut candidates: Vec<(Instant, BatchId)> = self
+            .outstanding
+            .iter()
+            .filter(|(_, (holders, _))| {
+                holders.len() < MAX_HOLDERS && !holders.iter().any(|h| h == worker)
+            })
+            .map(|(b, (_, since))| (*since, *b))
+            .collect();
+        candidates.sort();
+        candidates.into_iter().take(n).map(|(_, b)| b).collect()
+    }
+
+    /// Merge a batch's sums. Validates everything before touching the film.
+    pub fn submit(
+        &mut self,
+        worker: &str,
+        batch: BatchId,
+        sums: &[u8],
+        stats: PathStats,
+        now: Instant,
+    ) -> Result<SubmitOutcome, RequestError> {
+        self.touch(worker, now)?;
+        if !self.plan.contains(batch) {
+            self.counters.rejected += 1;
+            return Err(RequestError::NoSuchBatch(batch));
+        }
+        let index = self.plan.index(batch);
+        if self.merged[index] {
+            self.counters.duplicates_dropped += 1;
+            let complete = self.is_complete();
+            if let Some(w) = self.workers.get_mut(worker) {
+                w.leased.remove(&batch);
+                w.told_done |= complete;
+            }
+            return Ok(SubmitOutcome::Duplicate);
+        }
+        let held = self
+            .ever_held
+            .get(&batch)
+            .is_some_and(|h| h.iter().any(|x| x == worker));
+        if !held {
+            self.counters.rejected += 1;
+            return Err(RequestError::NotLeased(batch));
+        }
+        let tile = self.plan.tiles[batch.tile as usize];
+        let count = self.plan.samples(batch.pass).len() as u64;
+        let decoded = decode_sums(sums, tile.pixel_count(), count).map_err(|e| {
+            self.counters.rejected += 1;
+            RequestError::BadSums(batch, e)
+        })?;
+        self.film.add_tile(&tile, &decoded);
+        self.merged[index] = true;
+        self.counters.merged += 1;
+        self.counters.samples_merged += self.plan.batch_samples(batch);
+        self.stats.add(&stats);
+        if let Some((holders, _)) = self.outstanding.remove(&batch) {
+            for h in holders {
+                if let Some(w) = self.workers.get_mut(&h) {
+                    w.leased.remove(&batch);
+                }
+            }
+        }
+        self.ever_held.remove(&batch);
+        self.queue.retain(|b| *b != batch);
+        if self.is_complete() {
+            // The reply tells the worker so.
+            if let Some(w) = self.workers.get_mut(worker) {
+                w.told_done = true;
+            }
+        }
+        Ok(SubmitOutcome::Merged)
+    }
+
+    /// The worker leaves: its leases go back to the queue.
+    pub fn leave(&mut self, worker: &str, reason: &str) -> Result<(), RequestError> {
+        let w = self
+            .workers
+            .remove(worker)
+            .ok_or_else(|| RequestError::UnknownWorker(worker.to_string()))?;
+        let requeued = self.release(worker, &w.leased);
+        self.events.push(format!(
+            "worker {worker} ({}) left ({}){}",
+            w.name,
+            if reason.is_empty() {
+                "no reason given"
+            } else {
+                reason
+            },
+            if requeued > 0 {
+                format!("; {requeued} batches back in the queue")
+            } else {
+                String::new()
+            }
+        ));
+        Ok(())
+    }
+
+    /// Drop `worker` from the holders of `batches`; those nobody holds go back to the front of
+    /// the queue, in hand-out order. Returns how many went back.
+    fn release(&mut self, worker: &str, batches: &HashSet<BatchId>) -> usize {
+        let mut back: Vec<BatchId> = Vec::new();
+        for b in batches {
+            if let Some((holders, _)) = self.outstanding.get_mut(b) {
+                holders.retain(|h| h != worker);
+                if holders.is_empty() {
+                    self.outstanding.remove(b);
+                    if !self.merged[self.plan.index(*b)] {
+                        back.push(*b);
+                    }
+                }
+            }
+        }
+        back.sort_by_key(|b| self.plan.index(*b));
+        for b in back.iter().rev() {
+            self.queue.push_front(*b);
+        }
+        back.len()
+    }
+
+    /// Expire the leases of workers silent for longer than [`WORKER_TIMEOUT`].
+    pub fn expire(&mut self, now: Instant) {
+        let lost: Vec<String> = self
+            .workers
+            .iter()
+            .filter(|(_, w)| now.duration_since(w.last_seen) > WORKER_TIMEOUT)
+            .map(|(id, _)| id.clone())
+            .collect();
+        for id in lost {
+            let w = self.workers.remove(&id).expect("listed above");
+            let requeued = self.release(&id, &w.leased);
+            self.counters.leases_expired += w.leased.len() as u64;
+            if w.told_done {
+                continue;
+            }
+            self.events.push(format!(
+                "worker {id} ({}, {}) lost: silent for {:.1} s; {} leases expired, {requeued} batches back in the queue",
+                w.name,
+                w.address,
+                now.duration_since(w.last_seen).as_secs_f64(),
+                w.leased.len()
+            ));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tessera_worker::PixelSum;
+    use tessera_worker::wire::encode_sums;
+
+    fn state() -> JobState {
+        let plan = Plan::new(8, 4, 4, 4, 2); // 2 tiles × 2 passes
+        JobState::new(plan, Film::new(8, 4), &HashSet::new())
+    }
+
+    fn sums(state: &JobState, b: BatchId, value: f32) -> Vec<u8> {
+        let n = state.plan().samples(b.pass).len();
+        let mut p = PixelSum::default();
+        for _ in 0..n {
+            p.add_sample(glam::Vec3A::splat(value));
+        }
+        encode_sums(&vec![p; state.plan().tiles[b.tile as usize].pixel_count()])
+    }
+
+    #[test]
+    fn batches_go_out_pass_major_and_merge_once() {
+        let mut s = state();
+        let t = Instant::now();
+        let w = s.join("a", "127.0.0.1:1", t);
+        let lease = s.lease(&w, 0.0, t).unwrap();
+        assert_eq!(
+            lease.batches,
+            vec![BatchId { tile: 0, pass: 0 }, BatchId { tile: 1, pass: 0 }]
+        );
+        let b = lease.batches[0];
+        let bytes = sums(&s, b, 1.0);
+        assert_eq!(
+            s.submit(&w, b, &bytes, PathStats::default(), t),
+            Ok(SubmitOutcome::Merged)
+        );
+        assert_eq!(
+            s.submit(&w, b, &bytes, PathStats::default(), t),
+            Ok(SubmitOutcome::Duplicate)
+        );
+        assert_eq!(s.counters().duplicates_dropped, 1);
+        let film = s.film().clone();
+        // Unleased batch, bad sums: rejected, film unchanged.
+        let unleased = BatchId { tile: 0, pass: 1 };
+        assert_eq!(
+            s.submit(
+                &w,
+                unleased,
+                &sums(&s, unleased, 1.0),
+                PathStats::default(),
+                t
+            ),
+            Err(RequestError::NotLeased(unleased))
+        );
+        let b1 = lease.batches[1];
+        assert!(matches!(
+            s.submit(&w, b1, &bytes[1..], PathStats::default(), t),
+            Err(RequestError::BadSums(..))
+        ));
+        assert!(matches!(
+            s.submit("nobody", b1, &bytes, PathStats::default(), t),
+            Err(RequestError::UnknownWorker(_))
+        ));
+        assert_eq!(
+            s.submit(
+                &w,
+                BatchId { tile: 9, pass: 0 },
+                &bytes,
+                PathStats::default(),
+                t
+            ),
+            Err(RequestError::NoSuchBatch(BatchId { tile: 9, pass: 0 }))
+        );
+        assert_eq!(s.film(), &film);
+    }
+
+    #[test]
+    fn a_silent_worker_loses_its_leases_to_the_front_of_the_queue() {
+        let mut s = state();
+        let t = Instant::now();
+        let a = s.join("a", "x", t);
+        let b = s.join("b", "y", t);
+        let lease_a = s.lease(&a, 0.0, t).unwrap();
+        s.heartbeat(&b, t + WORKER_TIMEOUT).unwrap();
+        s.expire(t + WORKER_TIMEOUT + Duration::from_millis(1));
+        assert!(s.take_events().iter().any(|e| e.contains("lost")));
+        let lease_b = s.lease(&b, 0.0, t + WORKER_TIMEOUT).unwrap();
+        assert_eq!(
+            lease_b.batches, lease_a.batches,
+            "expired batches come first, in order"
+        );
+        // A late result from the lost worker is not merged (it no longer exists).
+        let bytes = sums(&s, lease_a.batches[0], 1.0);
+        assert!(
+            s.submit(&a, lease_a.batches[0], &bytes, PathStats::default(), t)
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn an_idle_worker_gets_a_backup_and_the_first_result_wins() {
+        let mut s = JobState::new(Plan::new(4, 4, 4, 2, 2), Film::new(4, 4), &HashSet::new());
+        let t = Instant::now();
+        let slow = s.join("slow", "x", t);
+        let fast = s.join("fast", "y", t);
+        let only = s.lease(&slow, 0.0, t).unwrap().batches;
+        assert_eq!(only.len(), 1);
+        let backup = s.lease(&fast, 0.0, t).unwrap().batches;
+        assert_eq!(backup, only);
+        assert_eq!(s.counters().backups_issued, 1);
+        let bytes = sums(&s, only[0], 2.0);
+        assert_eq!(
+            s.submit(&fast, only[0], &bytes, PathStats::default(), t),
+            Ok(SubmitOutcome::Merged)
+        );
+        assert_eq!(
+            s.submit(&slow, only[0], &bytes, PathStats::default(), t),
+            Ok(SubmitOutcome::Duplicate)
+        );
+        assert!(s.is_complete());
+        assert!(s.lease(&slow, 0.0, t).unwrap().job_done);
+    }
+
+    #[test]
+    fn lease_size_follows_the_workers_throughput() {
+        let mut s = JobState::new(
+            Plan::new(64, 64, 4, 64, 1),
+            Film::new(64, 64),
+            &HashSet::new(),
+        );
+        let t = Instant::now();
+        let w = s.join("a", "x", t);
+        // 16 samples a batch; 1,600 samples/s × 1.5 s = 2,400 samples = 150 batches.
+        assert_eq!(s.lease(&w, 1600.0, t).unwrap().batches.len(), 150);
+    }
+}

@@ -1,0 +1,222 @@
+//! The gRPC edge: converts wire messages to the job state's calls and back. Every incoming
+//! message is validated; a bad one is rejected with `invalid_argument`, logged with the
+//! worker's address, and never merged.
+
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use tessera_proto::coordinator_server::Coordinator;
+use tessera_proto::{
+    BundleFile, FetchBundleReply, FetchBundleRequest, HeartbeatReply, HeartbeatRequest, Job,
+    JoinReply, JoinRequest, LeaseReply, LeaseRequest, LeaveReply, LeaveRequest, PROTOCOL_VERSION,
+    SubmitReply, SubmitRequest,
+};
+use tessera_worker::Bundle;
+use tessera_worker::integrator::PathStats;
+use tonic::{Request, Response, Status};
+
+use crate::Reporter;
+use crate::job::{JobState, RequestError, SubmitOutcome};
+use crate::plan::BatchId;
+
+/// Milliseconds a worker with nothing to do waits before asking again.
+pub const RETRY_AFTER_MS: u32 = 200;
+
+pub struct CoordinatorService {
+    pub(crate) state: Arc<Mutex<JobState>>,
+    pub(crate) bundle: Arc<Bundle>,
+    pub(crate) bundle_hash: [u8; 32],
+    pub(crate) job: Job,
+    pub(crate) reporter: Arc<dyn Reporter>,
+    /// Woken whenever a batch is merged (the run loop checks for completion).
+    pub(crate) merged: Arc<tokio::sync::Notify>,
+}
+
+fn peer<T>(r: &Request<T>) -> String {
+    r.remote_addr()
+        .map_or_else(|| "unknown address".to_string(), |a| a.to_string())
+}
+
+impl CoordinatorService {
+    fn flush_events(&self, state: &mut JobState) {
+        for e in state.take_events() {
+            self.reporter.log(&e);
+        }
+    }
+
+    fn status(&self, e: RequestError, address: &str) -> Status {
+        let status = match &e {
+            RequestError::UnknownWorker(_) => Status::not_found(e.to_string()),
+            _ => Status::invalid_argument(e.to_string()),
+        };
+        if !matches!(e, RequestError::UnknownWorker(_)) {
+            self.reporter
+                .log(&format!("rejected a request from {address}: {e}"));
+        }
+        status
+    }
+}
+
+#[tonic::async_trait]
+impl Coordinator for CoordinatorService {
+    async fn join(&self, request: Request<JoinRequest>) -> Result<Response<JoinReply>, Status> {
+        let address = peer(&request);
+        let r = request.into_inner();
+        if r.protocol_version != PROTOCOL_VERSION {
+            let message = format!(
+                "protocol version mismatch: the worker speaks tessera protocol {}, this coordinator speaks {}",
+                r.protocol_version, PROTOCOL_VERSION
+            );
+            self.reporter
+                .log(&format!("refused a worker at {address}: {message}"));
+            return Err(Status::failed_precondition(message));
+        }
+        let mut state = self.state.lock().expect("state lock");
+        let name = if r.worker_name.is_empty() {
+            "unnamed"
+        } else {
+            r.worker_name.as_str()
+        };
+        let worker_id = state.join(name, &address, Instant::now());
+        self.flush_events(&mut state);
+        Ok(Response::new(JoinReply {
+            protocol_version: PROTOCOL_VERSION,
+            worker_id,
+            job: Some(self.job.clone()),
+        }))
+    }
+
+    async fn fetch_bundle(
+        &self,
+        request: Request<FetchBundleRequest>,
+    ) -> Result<Response<FetchBundleReply>, Status> {
+        let address = peer(&request);
+        let r = request.into_inner();
+        {
+            let mut state = self.state.lock().expect("state lock");
+            state
+                .heartbeat(&r.worker_id, Instant::now())
+                .map_err(|e| self.status(e, &address))?;
+        }
+        if r.bundle_hash != self.bundle_hash {
+            self.reporter.log(&format!(
+                "refused a bundle request from {address}: unknown content hash"
+            ));
+            return Err(Status::not_found("no bundle with that content hash"));
+        }
+        let files = self
+            .bundle
+            .files
+            .iter()
+            .map(|(path, contents)| BundleFile {
+                path: path.clone(),
+                contents: contents.clone(),
+            })
+            .collect();
+        Ok(Response::new(FetchBundleReply {
+            name: self.bundle.name.clone(),
+            scene_file: self.bundle.scene_file.clone(),
+            files,
+        }))
+    }
+
+    async fn lease(&self, request: Request<LeaseRequest>) -> Result<Response<LeaseReply>, Status> {
+        let address = peer(&request);
+        let r = request.into_inner();
+        let mut state = self.state.lock().expect("state lock");
+        let outcome = state
+            .lease(&r.worker_id, r.samples_per_second, Instant::now())
+            .map_err(|e| self.status(e, &address))?;
+        let plan = state.plan();
+        let batches = outcome
+            .batches
+            .iter()
+            .map(|b| {
+                let tile = plan.tiles[b.tile as usize];
+                let samples = plan.samples(b.pass);
+                tessera_proto::Batch {
+                    tile: b.tile,
+                    pass: b.pass,
+                    x: tile.x,
+                    y: tile.y,
+                    width: tile.width,
+                    height: tile.height,
+                    sample_begin: samples.start,
+                    sample_end: samples.end,
+                }
+            })
+            .collect::<Vec<_>>();
+        let retry_after_ms = if batches.is_empty() && !outcome.job_done {
+            RETRY_AFTER_MS
+        } else {
+            0
+        };
+        self.flush_events(&mut state);
+        Ok(Response::new(LeaseReply {
+            batches,
+            job_done: outcome.job_done,
+            retry_after_ms,
+        }))
+    }
+
+    async fn heartbeat(
+        &self,
+        request: Request<HeartbeatRequest>,
+    ) -> Result<Response<HeartbeatReply>, Status> {
+        let address = peer(&request);
+        let r = request.into_inner();
+        let mut state = self.state.lock().expect("state lock");
+        let job_done = state
+            .heartbeat(&r.worker_id, Instant::now())
+            .map_err(|e| self.status(e, &address))?;
+        Ok(Response::new(HeartbeatReply { job_done }))
+    }
+
+    async fn submit(
+        &self,
+        request: Request<SubmitRequest>,
+    ) -> Result<Response<SubmitReply>, Status> {
+        let address = peer(&request);
+        let r = request.into_inner();
+        let stats = r.stats.map_or_else(PathStats::default, |s| PathStats {
+            rays: s.rays,
+            segments: s.segments,
+            paths: s.paths,
+            non_finite: s.non_finite,
+        });
+        let batch = BatchId {
+            tile: r.tile,
+            pass: r.pass,
+        };
+        let mut state = self.state.lock().expect("state lock");
+        let outcome = state
+            .submit(&r.worker_id, batch, &r.sums, stats, Instant::now())
+            .map_err(|e| self.status(e, &address))?;
+        let job_done = state.is_complete();
+        self.reporter.progress(
+            state.counters().samples_merged,
+            state.total_samples(),
+            state.worker_count(),
+        );
+        self.flush_events(&mut state);
+        drop(state);
+        if outcome == SubmitOutcome::Merged {
+            self.merged.notify_one();
+        }
+        Ok(Response::new(SubmitReply {
+            merged: outcome == SubmitOutcome::Merged,
+            job_done,
+        }))
+    }
+
+    async fn leave(&self, request: Request<LeaveRequest>) -> Result<Response<LeaveReply>, Status> {
+        let address = peer(&request);
+        let r = request.into_inner();
+        let mut state = self.state.lock().expect("state lock");
+        state
+            .leave(&r.worker_id, &r.reason)
+            .map_err(|e| self.status(e, &address))?;
+        self.flush_events(&mut state);
+        Ok(Response::new(LeaveReply {}))
+    }
+}

@@ -1,0 +1,10 @@
+//! The wire contract (`proto/render.proto`) and its generated tonic/prost code. Only the edges
+//! (the coordinator's service and the worker's client) use this crate.
+
+tonic::include_proto!("tessera.v1");
+
+/// The protocol version this build speaks. Bump it on any incompatible change of render.proto.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// Bytes a pixel's sums take in `SubmitRequest.sums`: 3 sums and 3 sums of squares, u128 each.
+pub const SUM_BYTES_PER_PIXEL: usize = 96;

@@ -1,0 +1,325 @@
+//! The farm's commands: `tessera coordinator`, `tessera worker`, and the embedded farm behind
+//! `tessera render` (a coordinator and one worker in one process, over loopback gRPC: the same
+//! code path as a farm, so the same bytes).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use tessera_coordinator::{DEFAULT_BATCH_SPP, DEFAULT_TILE, JobConfig, JobSummary, Reporter};
+use tessera_worker::remote::{self, StopReason, WorkerConfig};
+use tessera_worker::{Bundle, RenderSettings, Scene};
+use tokio::sync::watch;
+
+use crate::SettingsArgs;
+
+/// Log lines and a progress bar (samples merged, rate, ETA, workers) on stderr. The bar is
+/// drawn only when stderr is a terminal; log lines are always printed.
+pub struct BarReporter {
+    bar: ProgressBar,
+}
+
+impl BarReporter {
+    pub fn new(show: bool) -> BarReporter {
+        let bar = if show {
+            ProgressBar::new(0)
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{bar:40} {human_pos}/{human_len} samples  {per_sec}  ETA {eta}  {msg}",
+            )
+            .expect("valid template"),
+        );
+        BarReporter { bar }
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+impl Reporter for BarReporter {
+    fn log(&self, line: &str) {
+        if self.bar.is_hidden() {
+            eprintln!("{line}");
+        } else {
+            self.bar.println(line);
+        }
+    }
+
+    fn progress(&self, samples_done: u64, total: u64, workers: usize) {
+        self.bar.set_length(total);
+        self.bar.set_position(samples_done);
+        self.bar.set_message(format!(
+            "{workers} worker{}",
+            if workers == 1 { "" } else { "s" }
+        ));
+    }
+}
+
+/// Farm job settings beyond the render settings.
+#[derive(Args, Clone, Debug)]
+pub struct PlanArgs {
+    /// Tile side in pixels.
+    #[arg(long, default_value_t = DEFAULT_TILE, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub tile: u32,
+    /// Samples per pixel in one batch.
+    #[arg(long, default_value_t = DEFAULT_BATCH_SPP, value_parser = clap::value_parser!(u32).range(1..))]
+    pub batch_spp: u32,
+}
+
+#[derive(Args)]
+pub struct CoordinatorArgs {
+    /// Scene file (TOML). Absent: the embedded Cornell box.
+    scene: Option<PathBuf>,
+    /// Address to listen on.
+    #[arg(long, default_value = "0.0.0.0:7878")]
+    listen: SocketAddr,
+    /// Output EXR. Default: `<scene-stem>.exr` in the current folder.
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    #[command(flatten)]
+    settings: SettingsArgs,
+    #[command(flatten)]
+    plan: PlanArgs,
+}
+
+#[derive(Args)]
+pub struct WorkerArgs {
+    /// The coordinator's URL.
+    #[arg(long, default_value = "http://127.0.0.1:7878")]
+    coordinator: String,
+    /// Render threads. Default: all cores.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    threads: Option<u32>,
+    /// A name for the coordinator's log. Default: host name and process id.
+    #[arg(long)]
+    name: Option<String>,
+}
+
+pub fn runtime() -> Result<tokio::runtime::Runtime> {
+    // Two async threads are plenty: rendering runs on rayon, never on these.
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
+}
+
+fn worker_name() -> String {
+    let host = std::fs::read_to_string("/etc/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_default();
+    let host = if host.is_empty() {
+        "worker".to_string()
+    } else {
+        host
+    };
+    format!("{host}:{}", std::process::id())
+}
+
+/// A watch channel counting Ctrl-Cs.
+fn interrupts() -> watch::Receiver<u32> {
+    let (tx, rx) = watch::channel(0u32);
+    tokio::spawn(async move {
+        while tokio::signal::ctrl_c().await.is_ok() {
+            tx.send_modify(|n| *n += 1);
+        }
+    });
+    rx
+}
+
+fn print_summary(summary: &JobSummary, settings: &RenderSettings, scene: &Scene) {
+    let secs = summary.seconds.max(1e-9);
+    let c = summary.counters;
+    eprintln!(
+        "rendered {}: {}x{}, {} spp, {} light sampler, {} sampler, {:.2} s, {:.2} Msamples/s, {:.2} Mrays/s; {} batches merged, {} duplicates dropped, {} rejected, {} leases expired",
+        summary.output.display(),
+        scene.width,
+        scene.height,
+        settings.spp,
+        settings.light_sampler.name(),
+        settings.sampler.name(),
+        secs,
+        summary.stats.paths as f64 / secs / 1e6,
+        summary.stats.rays as f64 / secs / 1e6,
+        c.merged,
+        c.duplicates_dropped,
+        c.rejected,
+        c.leases_expired,
+    );
+    if summary.stats.non_finite > 0 {
+        eprintln!(
+            "warning: {} sample(s) were not finite and were counted as black",
+            summary.stats.non_finite
+        );
+    }
+}
+
+/// Render a job with an in-process coordinator and one in-process worker over loopback.
+pub fn render_embedded(
+    bundle: Bundle,
+    scene: Arc<Scene>,
+    settings: RenderSettings,
+    plan: &PlanArgs,
+    output: PathBuf,
+    threads: usize,
+    show_progress: bool,
+) -> Result<JobSummary> {
+    let rt = runtime()?;
+    let reporter = Arc::new(BarReporter::new(show_progress));
+    let result = rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .context("cannot listen on loopback")?;
+        let url = format!("http://{}", listener.local_addr()?);
+        let hash = bundle.content_hash();
+        let config = JobConfig {
+            bundle,
+            width: scene.width,
+            height: scene.height,
+            settings,
+            tile_size: plan.tile,
+            batch_spp: plan.batch_spp,
+            output,
+        };
+        let interrupts = interrupts();
+        let mut coordinator_stop = interrupts.clone();
+        let coordinator = tokio::spawn(tessera_coordinator::run(
+            listener,
+            config,
+            reporter.clone(),
+            async move {
+                let _ = coordinator_stop.changed().await;
+            },
+        ));
+        let log_to = reporter.clone();
+        let worker = tokio::spawn(remote::run(
+            WorkerConfig {
+                coordinator: url,
+                threads,
+                name: "embedded".to_string(),
+                log: Arc::new(move |line: &str| {
+                    if line.contains("lost")
+                        || line.contains("cannot")
+                        || line.contains("rejected")
+                        || line.contains("interrupted")
+                    {
+                        log_to.log(line)
+                    }
+                }),
+                preloaded: Some((hash, scene)),
+            },
+            interrupts,
+        ));
+        let summary = coordinator.await.context("the coordinator task failed")??;
+        worker.abort();
+        Ok::<_, anyhow::Error>(summary)
+    });
+    reporter.finish();
+    result
+}
+
+pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
+    let (bundle, scene) = crate::load_bundle_and_scene(args.scene.as_deref())?;
+    let settings = args.settings.apply(scene.settings);
+    let output = args
+        .output
+        .unwrap_or_else(|| PathBuf::from(format!("{}.exr", scene.name)));
+    let rt = runtime()?;
+    let reporter = Arc::new(BarReporter::new(true));
+    let summary = rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind(args.listen)
+            .await
+            .with_context(|| format!("cannot listen on {}", args.listen))?;
+        reporter.log(&format!(
+            "coordinator listening on {}: {} ({}x{}, {} spp, tile {}, {} spp a batch)",
+            listener.local_addr()?,
+            scene.name,
+            scene.width,
+            scene.height,
+            settings.spp,
+            args.plan.tile,
+            args.plan.batch_spp
+        ));
+        let config = JobConfig {
+            bundle,
+            width: scene.width,
+            height: scene.height,
+            settings,
+            tile_size: args.plan.tile,
+            batch_spp: args.plan.batch_spp,
+            output,
+        };
+        let shutdown = async {
+            let _ = tokio::signal::ctrl_c().await;
+        };
+        Ok::<_, anyhow::Error>(
+            tessera_coordinator::run(listener, config, reporter.clone(), shutdown).await?,
+        )
+    });
+    reporter.finish();
+    let summary = summary?;
+    if !summary.complete {
+        bail!("interrupted before the job completed: no image written");
+    }
+    print_summary(&summary, &settings, &scene);
+    Ok(())
+}
+
+pub fn worker(args: WorkerArgs) -> Result<()> {
+    let threads = args.threads.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |n| n as usize,
+    );
+    let rt = runtime()?;
+    let summary = rt.block_on(async {
+        let config = WorkerConfig {
+            coordinator: args.coordinator.clone(),
+            threads,
+            name: args.name.clone().unwrap_or_else(worker_name),
+            log: Arc::new(|line: &str| eprintln!("{line}")),
+            preloaded: None,
+        };
+        remote::run(config, interrupts()).await
+    })?;
+    let why = match summary.reason {
+        StopReason::JobDone => "the job is complete",
+        StopReason::Interrupted => "interrupted",
+    };
+    eprintln!(
+        "worker done ({why}): {} batches, {:.2} Msamples in {:.1} s",
+        summary.batches,
+        summary.samples as f64 / 1e6,
+        summary.seconds
+    );
+    Ok(())
+}
+
+pub fn render(
+    scene_path: Option<&std::path::Path>,
+    settings_args: &SettingsArgs,
+    plan: &PlanArgs,
+    output: Option<PathBuf>,
+    threads: Option<u32>,
+) -> Result<()> {
+    let (bundle, scene) = crate::load_bundle_and_scene(scene_path)?;
+    let settings = settings_args.apply(scene.settings);
+    let output = output.unwrap_or_else(|| PathBuf::from(format!("{}.exr", scene.name)));
+    let threads = threads.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |n| n as usize,
+    );
+    let scene = Arc::new(scene);
+    let summary = render_embedded(bundle, scene.clone(), settings, plan, output, threads, true)?;
+    if !summary.complete {
+        bail!("interrupted before the render completed: no image written");
+    }
+    print_summary(&summary, &settings, &scene);
+    Ok(())
+}

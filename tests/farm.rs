@@ -1,0 +1,343 @@
+//! The farm end to end: real `tessera coordinator` and `tessera worker` processes on 127.0.0.1
+//! (port 0), always reaped; and a rogue client speaking the wire protocol directly.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use common::*;
+use tessera_proto::coordinator_client::CoordinatorClient;
+use tessera_proto::{JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
+
+/// A child process killed and reaped on drop, with its stderr lines forwarded to a channel.
+struct Proc {
+    child: Child,
+    lines: mpsc::Receiver<String>,
+}
+
+impl Proc {
+    fn start(args: &[&str], dir: &Path) -> Proc {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tessera"))
+            .args(args)
+            .current_dir(dir)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let (tx, lines) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Proc { child, lines }
+    }
+
+    /// Wait for a stderr line containing `needle`; returns it.
+    fn wait_for(&self, needle: &str, timeout: Duration) -> String {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(line) if line.contains(needle) => return line,
+                Ok(_) => {}
+                Err(_) => panic!("no line containing {needle:?} within {timeout:?}"),
+            }
+        }
+    }
+
+    /// Wait for the process to exit; returns its success and remaining stderr.
+    fn wait(mut self, timeout: Duration) -> (bool, String) {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                std::thread::sleep(Duration::from_millis(50));
+                let rest: Vec<String> = self.lines.try_iter().collect();
+                return (status.success(), rest.join("\n"));
+            }
+            assert!(
+                Instant::now() < deadline,
+                "process did not exit within {timeout:?}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Start a coordinator on 127.0.0.1:0; returns it and its URL.
+fn coordinator(dir: &Path, extra: &[&str]) -> (Proc, String) {
+    let mut args = vec!["coordinator", "--listen", "127.0.0.1:0", "-o", "farm.exr"];
+    args.extend_from_slice(extra);
+    let c = Proc::start(&args, dir);
+    let line = c.wait_for("coordinator listening on ", Duration::from_secs(30));
+    let addr = line
+        .split("listening on ")
+        .nth(1)
+        .unwrap()
+        .split(':')
+        .take(2)
+        .collect::<Vec<_>>()
+        .join(":");
+    (c, format!("http://{addr}"))
+}
+
+fn worker(dir: &Path, url: &str, threads: &str) -> Proc {
+    Proc::start(&["worker", "--coordinator", url, "--threads", threads], dir)
+}
+
+/// `tessera render` of the same job, for the bytes to compare with.
+fn reference_render(dir: &Path, spp: &str) -> Vec<u8> {
+    let status = Command::new(env!("CARGO_BIN_EXE_tessera"))
+        .args(["render", "--spp", spp, "-o", "single.exr"])
+        .current_dir(dir)
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    std::fs::read(dir.join("single.exr")).unwrap()
+}
+
+#[test]
+fn three_workers_give_the_bytes_of_tessera_render() {
+    let dir = TempDir::new("farm3");
+    let (c, url) = coordinator(
+        dir.path(),
+        &["--spp", "8", "--batch-spp", "2", "--tile", "16"],
+    );
+    let workers: Vec<Proc> = (0..3).map(|_| worker(dir.path(), &url, "1")).collect();
+    let (ok, log) = c.wait(Duration::from_secs(120));
+    assert!(ok, "coordinator failed: {log}");
+    for w in workers {
+        let (ok, log) = w.wait(Duration::from_secs(30));
+        assert!(ok, "a worker failed: {log}");
+    }
+    let farm = std::fs::read(dir.path().join("farm.exr")).unwrap();
+    // tessera render with the same job settings (its default tile and batch differ: bits don't).
+    assert_eq!(
+        farm,
+        reference_render(dir.path(), "8"),
+        "farm and tessera render differ"
+    );
+}
+
+#[test]
+fn a_worker_killed_mid_batch_does_not_change_the_image() {
+    let dir = TempDir::new("farmkill");
+    let (c, url) = coordinator(dir.path(), &["--spp", "48"]);
+    let mut victim = worker(dir.path(), &url, "1");
+    victim.wait_for("joined job", Duration::from_secs(30));
+    std::thread::sleep(Duration::from_millis(400));
+    victim.kill(); // SIGKILL, in the middle of a batch
+    // The survivor finishes the job: the victim's batches come back either when its leases
+    // expire or earlier, as backup tasks.
+    let survivor = worker(dir.path(), &url, "2");
+    let (ok, log) = c.wait(Duration::from_secs(120));
+    assert!(ok, "coordinator failed: {log}");
+    let (ok, _) = survivor.wait(Duration::from_secs(30));
+    assert!(ok);
+    let farm = std::fs::read(dir.path().join("farm.exr")).unwrap();
+    assert_eq!(farm, reference_render(dir.path(), "48"));
+}
+
+#[test]
+fn version_mismatch_duplicates_and_malformed_submissions() {
+    let dir = TempDir::new("farmrogue");
+    let (c, url) = coordinator(dir.path(), &["--spp", "4", "--batch-spp", "2"]);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
+        // Another protocol version: refused with both versions named.
+        let err = client
+            .join(JoinRequest {
+                protocol_version: PROTOCOL_VERSION + 1,
+                worker_name: "old".into(),
+                threads: 1,
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(err.code(), tonic::Code::FailedPrecondition);
+        let msg = err.message().to_string();
+        assert!(
+            msg.contains(&format!("protocol {}", PROTOCOL_VERSION + 1))
+                && msg.contains(&format!("speaks {PROTOCOL_VERSION}")),
+            "{msg}"
+        );
+
+        let joined = client
+            .join(JoinRequest {
+                protocol_version: PROTOCOL_VERSION,
+                worker_name: "rogue".into(),
+                threads: 1,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let id = joined.worker_id;
+        let lease = client
+            .lease(LeaseRequest {
+                worker_id: id.clone(),
+                samples_per_second: 0.0,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let b = lease.batches[0];
+        let pixels = (b.width * b.height) as usize;
+        let submit = |sums: Vec<u8>, tile: u32, pass: u32| SubmitRequest {
+            worker_id: id.clone(),
+            tile,
+            pass,
+            sums,
+            stats: None,
+        };
+        // Malformed: wrong size; impossible sums; a batch never leased; one that does not exist.
+        let wrong_size = client
+            .submit(submit(vec![0u8; 5], b.tile, b.pass))
+            .await
+            .unwrap_err();
+        assert_eq!(wrong_size.code(), tonic::Code::InvalidArgument);
+        let mut forged = vec![0u8; pixels * 96];
+        forged[0] = 1; // a positive sum with a zero sum of squares
+        forged[15] = 0x40;
+        assert_eq!(
+            client
+                .submit(submit(forged, b.tile, b.pass))
+                .await
+                .unwrap_err()
+                .code(),
+            tonic::Code::InvalidArgument
+        );
+        let never = client
+            .submit(submit(vec![0u8; pixels * 96], b.tile, b.pass + 1))
+            .await
+            .unwrap_err();
+        assert_eq!(
+            never.code(),
+            tonic::Code::InvalidArgument,
+            "{}",
+            never.message()
+        );
+        let missing = client
+            .submit(submit(vec![0u8; pixels * 96], 9999, 0))
+            .await
+            .unwrap_err();
+        assert_eq!(missing.code(), tonic::Code::InvalidArgument);
+    });
+    // A real worker finishes the job; the rogue's leases expire. Then check the image.
+    let w = worker(dir.path(), &url, "2");
+    c.wait_for("rejected a request from 127.0.0.1", Duration::from_secs(5));
+    let (ok, log) = c.wait(Duration::from_secs(120));
+    assert!(ok, "{log}");
+    assert!(
+        log.contains("0 duplicates dropped") || log.contains("duplicates dropped"),
+        "{log}"
+    );
+    w.wait(Duration::from_secs(30));
+    assert_eq!(
+        std::fs::read(dir.path().join("farm.exr")).unwrap(),
+        reference_render(dir.path(), "4")
+    );
+}
+
+#[test]
+fn a_duplicate_result_is_dropped_and_counted() {
+    let dir = TempDir::new("farmdup");
+    let (c, url) = coordinator(
+        dir.path(),
+        &["--spp", "2", "--batch-spp", "1", "--tile", "64"],
+    );
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
+    rt.block_on(async {
+        let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
+        let id = client
+            .join(JoinRequest {
+                protocol_version: PROTOCOL_VERSION,
+                worker_name: "twice".into(),
+                threads: 1,
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .worker_id;
+        let settings = tessera_worker::RenderSettings {
+            spp: 2,
+            ..scene.settings
+        };
+        let lights =
+            tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
+        loop {
+            let lease = client
+                .lease(LeaseRequest {
+                    worker_id: id.clone(),
+                    samples_per_second: 1e9,
+                })
+                .await
+                .unwrap()
+                .into_inner();
+            if lease.job_done || lease.batches.is_empty() {
+                break;
+            }
+            for b in lease.batches {
+                let tile = tessera_worker::Tile {
+                    x: b.x,
+                    y: b.y,
+                    width: b.width,
+                    height: b.height,
+                };
+                let mut stats = Default::default();
+                let sums = tessera_worker::render::render_tile(
+                    &scene,
+                    &lights,
+                    &settings,
+                    &tile,
+                    b.sample_begin..b.sample_end,
+                    &mut stats,
+                );
+                let bytes = tessera_worker::wire::encode_sums(&sums);
+                let req = SubmitRequest {
+                    worker_id: id.clone(),
+                    tile: b.tile,
+                    pass: b.pass,
+                    sums: bytes,
+                    stats: None,
+                };
+                let first = client.submit(req.clone()).await.unwrap().into_inner();
+                assert!(first.merged);
+                if !first.job_done {
+                    let again = client.submit(req).await.unwrap().into_inner();
+                    assert!(!again.merged, "a duplicate must be dropped");
+                }
+            }
+        }
+    });
+    let (ok, log) = c.wait(Duration::from_secs(60));
+    assert!(ok, "{log}");
+    assert!(
+        !log.contains(" 0 duplicates dropped"),
+        "duplicates must be counted: {log}"
+    );
+    assert_eq!(
+        std::fs::read(dir.path().join("farm.exr")).unwrap(),
+        reference_render(dir.path(), "2")
+    );
+}

@@ -1,0 +1,535 @@
+//! The networked worker: joins a coordinator, fetches the scene bundle by content hash (cached
+//! by hash, the BVH built once per scene), leases batches, renders them on a rayon pool while
+//! heartbeating from the async side, and submits their sums. Stateless: everything it holds can
+//! be rebuilt from the coordinator. If the coordinator goes away it retries with capped,
+//! jittered backoff and carries on when it returns.
+//!
+//! This is the only module of the crate that speaks gRPC; the rendering modules know nothing of
+//! it.
+
+use std::collections::HashMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tessera_proto::coordinator_client::CoordinatorClient;
+use tessera_proto::{
+    FetchBundleRequest, HeartbeatRequest, JoinRequest, LeaseRequest, LeaveRequest,
+    PROTOCOL_VERSION, RenderStats, SubmitRequest,
+};
+use tokio::sync::{mpsc, watch};
+use tonic::Code;
+use tonic::transport::{Channel, Endpoint};
+
+use crate::film::Tile;
+use crate::integrator::PathStats;
+use crate::light::LightSampler;
+use crate::render::render_tile;
+use crate::wire::encode_sums;
+use crate::{Bundle, LightSamplerKind, RenderSettings, SamplerKind, Scene};
+
+/// How often a rendering worker tells the coordinator it is alive.
+pub const HEARTBEAT: Duration = Duration::from_secs(1);
+/// Work kept in hand beyond what is rendering, at the measured throughput.
+const AHEAD: Duration = Duration::from_millis(500);
+const BACKOFF_MIN: Duration = Duration::from_millis(100);
+const BACKOFF_MAX: Duration = Duration::from_secs(5);
+/// The largest message a worker accepts (the scene bundle comes in one).
+const MAX_MESSAGE: usize = 1 << 30;
+
+pub struct WorkerConfig {
+    /// The coordinator's URL, e.g. `http://127.0.0.1:7878`.
+    pub coordinator: String,
+    /// Render threads.
+    pub threads: usize,
+    /// A name for the coordinator's log.
+    pub name: String,
+    /// Where log lines go.
+    pub log: Arc<dyn Fn(&str) + Send + Sync>,
+    /// A scene already loaded in this process, by its bundle's content hash (the embedded
+    /// `tessera render` shares its scene instead of loading it twice).
+    pub preloaded: Option<([u8; 32], Arc<Scene>)>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// The coordinator said the job is complete.
+    JobDone,
+    /// Ctrl-C: the batches in hand were finished (first Ctrl-C) or abandoned (second).
+    Interrupted,
+}
+
+#[derive(Debug, Clone)]
+pub struct WorkerSummary {
+    pub reason: StopReason,
+    pub batches: u64,
+    pub samples: u64,
+    pub seconds: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    #[error("the coordinator refused this worker: {0}")]
+    Refused(String),
+    #[error("{0}")]
+    Fatal(String),
+}
+
+/// How a session with one coordinator ended.
+enum SessionEnd {
+    Done,
+    Interrupted,
+    /// The connection or the coordinator's memory of us was lost: join again.
+    Lost(String),
+}
+
+struct BatchResult {
+    batch: tessera_proto::Batch,
+    sums: Result<(Vec<u8>, PathStats), String>,
+    samples: u64,
+    seconds: f64,
+}
+
+/// Capped exponential backoff with jitter.
+struct Backoff {
+    next: Duration,
+    state: u64,
+}
+
+impl Backoff {
+    fn new() -> Backoff {
+        let seed = std::process::id() as u64 ^ Instant::now().elapsed().as_nanos() as u64;
+        Backoff {
+            next: BACKOFF_MIN,
+            state: seed | 1,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.next = BACKOFF_MIN;
+    }
+
+    /// The next wait: uniform in [d/2, d], d doubling up to the cap.
+    fn wait(&mut self) -> Duration {
+        self.state = crate::sampler::mix64(self.state.wrapping_add(0x9e37_79b9_7f4a_7c15));
+        let jitter = 0.5 + 0.5 * (self.state >> 11) as f64 / (1u64 << 53) as f64;
+        let d = self.next.mul_f64(jitter);
+        self.next = (self.next * 2).min(BACKOFF_MAX);
+        d
+    }
+}
+
+/// Samples per second of the whole worker: an average of its batches' single-thread rates
+/// times the thread count.
+struct Throughput {
+    per_thread: f64,
+    threads: usize,
+}
+
+impl Throughput {
+    fn record(&mut self, samples: u64, seconds: f64) {
+        if seconds <= 0.0 {
+            return;
+        }
+        let rate = samples as f64 / seconds;
+        self.per_thread = if self.per_thread == 0.0 {
+            rate
+        } else {
+            0.8 * self.per_thread + 0.2 * rate
+        };
+    }
+
+    fn rate(&self) -> f64 {
+        self.per_thread * self.threads as f64
+    }
+}
+
+fn settings_from_wire(s: Option<tessera_proto::RenderSettings>) -> Result<RenderSettings, String> {
+    use tessera_proto::{LightSampler as L, Sampler as S};
+    let s = s.ok_or("the job carries no settings")?;
+    let light_sampler = match L::try_from(s.light_sampler) {
+        Ok(L::Uniform) => LightSamplerKind::Uniform,
+        Ok(L::Power) => LightSamplerKind::Power,
+        Ok(L::Spatial) => LightSamplerKind::Spatial,
+        _ => return Err(format!("unknown light sampler {}", s.light_sampler)),
+    };
+    let sampler = match S::try_from(s.sampler) {
+        Ok(S::Independent) => SamplerKind::Independent,
+        Ok(S::Sobol) => SamplerKind::Sobol,
+        _ => return Err(format!("unknown sampler {}", s.sampler)),
+    };
+    if s.spp == 0 {
+        return Err("the job has 0 samples per pixel".into());
+    }
+    Ok(RenderSettings {
+        spp: s.spp,
+        seed: s.seed,
+        light_sampler,
+        sampler,
+        max_depth: (s.max_depth > 0).then_some(s.max_depth),
+    })
+}
+
+async fn connect(url: &str) -> Result<CoordinatorClient<Channel>, String> {
+    let endpoint = Endpoint::from_shared(url.to_string())
+        .map_err(|e| format!("bad coordinator URL {url:?}: {e}"))?;
+    let channel = endpoint
+        .connect_timeout(Duration::from_secs(3))
+        .tcp_nodelay(true)
+        .connect()
+        .await
+        .map_err(|e| format!("cannot reach the coordinator at {url}: {e}"))?;
+    Ok(CoordinatorClient::new(channel)
+        .max_decoding_message_size(MAX_MESSAGE)
+        .max_encoding_message_size(MAX_MESSAGE))
+}
+
+/// Run a worker until the job is done or it is interrupted. `interrupts` counts Ctrl-Cs.
+pub async fn run(
+    config: WorkerConfig,
+    mut interrupts: watch::Receiver<u32>,
+) -> Result<WorkerSummary, WorkerError> {
+    let log = config.log.clone();
+    let start = Instant::now();
+    let pool = Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(config.threads)
+            .build()
+            .map_err(|e| WorkerError::Fatal(format!("cannot start render threads: {e}")))?,
+    );
+    let mut scenes: HashMap<Vec<u8>, Arc<Scene>> = HashMap::new();
+    if let Some((hash, scene)) = &config.preloaded {
+        scenes.insert(hash.to_vec(), scene.clone());
+    }
+    let mut backoff = Backoff::new();
+    let mut totals = (0u64, 0u64);
+    let mut failures = 0u32;
+    loop {
+        if *interrupts.borrow() > 0 {
+            return Ok(WorkerSummary {
+                reason: StopReason::Interrupted,
+                batches: totals.0,
+                samples: totals.1,
+                seconds: start.elapsed().as_secs_f64(),
+            });
+        }
+        let attempt = async {
+            let mut client = connect(&config.coordinator).await?;
+            let joined = client
+                .join(JoinRequest {
+                    protocol_version: PROTOCOL_VERSION,
+                    worker_name: config.name.clone(),
+                    threads: config.threads as u32,
+                })
+                .await
+                .map_err(|s| {
+                    if s.code() == Code::FailedPrecondition {
+                        format!("refused: {}", s.message())
+                    } else {
+                        format!("join failed: {}", s.message())
+                    }
+                })?
+                .into_inner();
+            let job = joined.job.ok_or("the coordinator sent no job")?;
+            let settings = settings_from_wire(job.settings)?;
+            Ok::<_, String>((client, joined.worker_id, job, settings))
+        };
+        let (mut client, worker_id, job, settings) = match attempt.await {
+            Ok(x) => x,
+            Err(e) if e.starts_with("refused: ") => {
+                return Err(WorkerError::Refused(e["refused: ".len()..].to_string()));
+            }
+            Err(e) => {
+                failures += 1;
+                let wait = backoff.wait();
+                if failures == 1 || failures.is_multiple_of(10) {
+                    log(&format!(
+                        "{e}; retrying (attempt {failures}, next in {:.1} s)",
+                        wait.as_secs_f64()
+                    ));
+                }
+                tokio::select! {
+                    _ = tokio::time::sleep(wait) => {}
+                    _ = interrupts.changed() => {}
+                }
+                continue;
+            }
+        };
+        if failures > 0 {
+            log(&format!("connected to {} again", config.coordinator));
+        }
+        failures = 0;
+        backoff.reset();
+        let scene = match scenes.get(&job.bundle_hash) {
+            Some(s) => s.clone(),
+            None => match fetch_scene(&mut client, &worker_id, &job.bundle_hash).await {
+                Ok(s) => {
+                    log(&format!(
+                        "loaded scene {} ({} triangles) for job {}",
+                        s.name,
+                        s.triangles.len(),
+                        job.job_id
+                    ));
+                    scenes.insert(job.bundle_hash.clone(), s.clone());
+                    s
+                }
+                Err(e) => {
+                    log(&format!("cannot load the job's scene: {e}"));
+                    tokio::time::sleep(backoff.wait()).await;
+                    continue;
+                }
+            },
+        };
+        log(&format!(
+            "worker {worker_id} joined job {} at {}",
+            job.job_id, config.coordinator
+        ));
+        let session = Session {
+            client,
+            worker_id,
+            scene,
+            settings,
+            pool: pool.clone(),
+            threads: config.threads,
+            log: log.clone(),
+        };
+        match session.run(&mut interrupts, &mut totals).await {
+            SessionEnd::Done => {
+                return Ok(WorkerSummary {
+                    reason: StopReason::JobDone,
+                    batches: totals.0,
+                    samples: totals.1,
+                    seconds: start.elapsed().as_secs_f64(),
+                });
+            }
+            SessionEnd::Interrupted => {
+                return Ok(WorkerSummary {
+                    reason: StopReason::Interrupted,
+                    batches: totals.0,
+                    samples: totals.1,
+                    seconds: start.elapsed().as_secs_f64(),
+                });
+            }
+            SessionEnd::Lost(e) => {
+                log(&format!("lost the coordinator: {e}; reconnecting"));
+                tokio::time::sleep(backoff.wait()).await;
+            }
+        }
+    }
+}
+
+/// Fetch the bundle, check its content hash, load the scene (BVH included) off the async
+/// threads.
+async fn fetch_scene(
+    client: &mut CoordinatorClient<Channel>,
+    worker_id: &str,
+    hash: &[u8],
+) -> Result<Arc<Scene>, String> {
+    let reply = client
+        .fetch_bundle(FetchBundleRequest {
+            worker_id: worker_id.to_string(),
+            bundle_hash: hash.to_vec(),
+        })
+        .await
+        .map_err(|s| format!("fetching the bundle: {}", s.message()))?
+        .into_inner();
+    let bundle = Bundle {
+        name: reply.name,
+        scene_file: reply.scene_file,
+        files: reply
+            .files
+            .into_iter()
+            .map(|f| (f.path, f.contents))
+            .collect(),
+    };
+    if bundle.content_hash().as_slice() != hash {
+        return Err("the bundle received does not match its content hash".into());
+    }
+    let scene = tokio::task::spawn_blocking(move || Scene::load(&bundle))
+        .await
+        .map_err(|e| e.to_string())?
+        .map_err(|e| e.to_string())?;
+    Ok(Arc::new(scene))
+}
+
+struct Session {
+    client: CoordinatorClient<Channel>,
+    worker_id: String,
+    scene: Arc<Scene>,
+    settings: RenderSettings,
+    pool: Arc<rayon::ThreadPool>,
+    threads: usize,
+    log: Arc<dyn Fn(&str) + Send + Sync>,
+}
+
+impl Session {
+    fn check_batch(&self, b: &tessera_proto::Batch) -> Result<(), String> {
+        let fits = b.width > 0
+            && b.height > 0
+            && b.x
+                .checked_add(b.width)
+                .is_some_and(|r| r <= self.scene.width)
+            && b.y
+                .checked_add(b.height)
+                .is_some_and(|r| r <= self.scene.height)
+            && b.sample_begin < b.sample_end
+            && b.sample_end <= self.settings.spp;
+        if fits {
+            Ok(())
+        } else {
+            Err(format!("the coordinator sent an impossible batch {b:?}"))
+        }
+    }
+
+    fn spawn(&self, batch: tessera_proto::Batch, tx: &mpsc::UnboundedSender<BatchResult>) {
+        let (scene, settings, tx) = (self.scene.clone(), self.settings, tx.clone());
+        self.pool.spawn(move || {
+            let start = Instant::now();
+            let tile = Tile {
+                x: batch.x,
+                y: batch.y,
+                width: batch.width,
+                height: batch.height,
+            };
+            let range = batch.sample_begin..batch.sample_end;
+            let samples = tile.pixel_count() as u64 * range.len() as u64;
+            let sums = catch_unwind(AssertUnwindSafe(|| {
+                let lights = LightSampler::new(settings.light_sampler, &scene.emitters);
+                let mut stats = PathStats::default();
+                let sums = render_tile(&scene, &lights, &settings, &tile, range, &mut stats);
+                (encode_sums(&sums), stats)
+            }))
+            .map_err(|p| {
+                p.downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "panic".into())
+            });
+            let _ = tx.send(BatchResult {
+                batch,
+                sums,
+                samples,
+                seconds: start.elapsed().as_secs_f64(),
+            });
+        });
+    }
+
+    async fn leave(&mut self, reason: &str) {
+        let _ = self
+            .client
+            .leave(LeaveRequest {
+                worker_id: self.worker_id.clone(),
+                reason: reason.to_string(),
+            })
+            .await;
+    }
+
+    async fn run(
+        mut self,
+        interrupts: &mut watch::Receiver<u32>,
+        totals: &mut (u64, u64),
+    ) -> SessionEnd {
+        let (tx, mut rx) = mpsc::unbounded_channel::<BatchResult>();
+        let mut in_flight: usize = 0;
+        let mut in_flight_samples: u64 = 0;
+        let mut throughput = Throughput {
+            per_thread: 0.0,
+            threads: self.threads,
+        };
+        let mut finishing = false;
+        let mut next_lease = Instant::now();
+        let mut heartbeat = tokio::time::interval(HEARTBEAT);
+        heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            // Keep about AHEAD of work in hand beyond what is rendering.
+            let want_more = if throughput.rate() > 0.0 {
+                (in_flight_samples as f64) < throughput.rate() * AHEAD.as_secs_f64()
+            } else {
+                in_flight < self.threads
+            };
+            if !finishing && want_more && Instant::now() >= next_lease {
+                let request = LeaseRequest {
+                    worker_id: self.worker_id.clone(),
+                    samples_per_second: throughput.rate(),
+                };
+                let reply = match self.client.lease(request).await {
+                    Ok(r) => r.into_inner(),
+                    Err(s) => return SessionEnd::Lost(s.message().to_string()),
+                };
+                if reply.job_done {
+                    return SessionEnd::Done;
+                }
+                if reply.batches.is_empty() {
+                    next_lease =
+                        Instant::now() + Duration::from_millis(reply.retry_after_ms.max(10) as u64);
+                }
+                for b in reply.batches {
+                    if let Err(e) = self.check_batch(&b) {
+                        (self.log)(&e);
+                        continue;
+                    }
+                    in_flight += 1;
+                    in_flight_samples +=
+                        b.width as u64 * b.height as u64 * (b.sample_end - b.sample_begin) as u64;
+                    self.spawn(b, &tx);
+                }
+            }
+            if finishing && in_flight == 0 {
+                self.leave("interrupted; finished the batches in hand")
+                    .await;
+                return SessionEnd::Interrupted;
+            }
+            let wait_for_lease = tokio::time::sleep_until(next_lease.into());
+            tokio::select! {
+                Some(result) = rx.recv() => {
+                    in_flight -= 1;
+                    in_flight_samples -= result.samples;
+                    let (sums, stats) = match result.sums {
+                        Ok(x) => x,
+                        Err(panic) => {
+                            (self.log)(&format!("rendering tile {} pass {} panicked: {panic}; leaving", result.batch.tile, result.batch.pass));
+                            self.leave("a render panicked").await;
+                            return SessionEnd::Interrupted;
+                        }
+                    };
+                    throughput.record(result.samples, result.seconds);
+                    totals.0 += 1;
+                    totals.1 += result.samples;
+                    let request = SubmitRequest {
+                        worker_id: self.worker_id.clone(),
+                        tile: result.batch.tile,
+                        pass: result.batch.pass,
+                        sums,
+                        stats: Some(RenderStats { rays: stats.rays, segments: stats.segments, paths: stats.paths, non_finite: stats.non_finite }),
+                    };
+                    match self.client.submit(request).await {
+                        Ok(r) if r.get_ref().job_done => return SessionEnd::Done,
+                        Ok(_) => {}
+                        Err(s) if s.code() == Code::InvalidArgument => {
+                            (self.log)(&format!("the coordinator rejected tile {} pass {}: {}", result.batch.tile, result.batch.pass, s.message()));
+                        }
+                        Err(s) => return SessionEnd::Lost(s.message().to_string()),
+                    }
+                }
+                _ = heartbeat.tick() => {
+                    match self.client.heartbeat(HeartbeatRequest { worker_id: self.worker_id.clone() }).await {
+                        Ok(r) if r.get_ref().job_done => return SessionEnd::Done,
+                        Ok(_) => {}
+                        Err(s) => return SessionEnd::Lost(s.message().to_string()),
+                    }
+                }
+                changed = interrupts.changed() => {
+                    let count = if changed.is_ok() { *interrupts.borrow() } else { 2 };
+                    if count >= 2 || in_flight == 0 {
+                        (self.log)(&format!("interrupted: abandoning {in_flight} batches in hand"));
+                        self.leave("interrupted; abandoned the batches in hand").await;
+                        return SessionEnd::Interrupted;
+                    }
+                    (self.log)(&format!("interrupted: finishing the {in_flight} batches in hand (Ctrl-C again to abandon them)"));
+                    finishing = true;
+                }
+                _ = wait_for_lease, if !finishing && Instant::now() < next_lease => {}
+            }
+        }
+    }
+}
