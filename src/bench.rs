@@ -31,9 +31,17 @@ pub struct BenchArgs {
     /// Also compare obvhs's BVH build presets (build time, Mrays/s at 16 spp).
     #[arg(long)]
     bvh_presets: bool,
+    /// Only the farm's overhead: Msamples/s of the plain in-process renderer, of `tessera
+    /// render` (embedded coordinator and worker), and of a coordinator with two local worker
+    /// processes of one thread each, at the default tile and batch size.
+    #[arg(long)]
+    farm: bool,
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
+    if args.farm {
+        return farm_overhead(&args);
+    }
     let mut scene = load_scene(args.scene.as_deref())?;
     let pool = thread_pool(args.threads)?;
     let mut base = args.settings.apply(scene.settings);
@@ -144,5 +152,150 @@ pub fn run(args: BenchArgs) -> Result<()> {
             );
         }
     }
+    Ok(())
+}
+
+/// Msamples/s of the same job three ways, in one run.
+fn farm_overhead(args: &BenchArgs) -> Result<()> {
+    use std::process::{Command, Stdio};
+    use std::sync::Arc;
+
+    let (bundle, scene) = crate::load_bundle_and_scene(args.scene.as_deref())?;
+    let mut settings = args.settings.apply(scene.settings);
+    if args.settings.spp.is_none() {
+        settings.spp = 256;
+    }
+    let threads = args.threads.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |n| n as usize,
+    );
+    let samples = scene.pixel_count() as f64 * settings.spp as f64;
+    let plan = crate::farm::PlanArgs {
+        tile: tessera_coordinator::DEFAULT_TILE,
+        batch_spp: tessera_coordinator::DEFAULT_BATCH_SPP,
+    };
+    let dir = std::env::temp_dir().join(format!("tessera-bench-farm-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    println!(
+        "farm overhead: {} {}x{}, {} spp, tile {}, {} spp a batch, {threads} threads",
+        scene.name, scene.width, scene.height, settings.spp, plan.tile, plan.batch_spp
+    );
+
+    let pool = thread_pool(Some(threads as u32))?;
+    let (_, _, plain) = render_with_progress(&scene, &settings, &pool, false);
+    drop(pool);
+    let plain_rate = samples / plain / 1e6;
+    println!(
+        "{:<36} {:>8.2} s {:>8.3} Msamples/s",
+        "plain in-process renderer", plain, plain_rate
+    );
+
+    let scene = Arc::new(scene);
+    let embedded = crate::farm::render_embedded(
+        bundle,
+        scene.clone(),
+        settings,
+        &plan,
+        dir.join("embedded.exr"),
+        threads,
+        false,
+    )?;
+    let rate = samples / embedded.seconds / 1e6;
+    println!(
+        "{:<36} {:>8.2} s {:>8.3} Msamples/s ({:+.1} %)",
+        "tessera render (embedded farm)",
+        embedded.seconds,
+        rate,
+        (rate / plain_rate - 1.0) * 100.0
+    );
+
+    // A coordinator process and two worker processes on loopback.
+    let exe = std::env::current_exe()?;
+    let mut coord_args: Vec<String> = vec![
+        "coordinator".into(),
+        "--listen".into(),
+        "127.0.0.1:0".into(),
+        "-o".into(),
+    ];
+    coord_args.push(dir.join("farm.exr").display().to_string());
+    coord_args.extend([
+        "--spp".into(),
+        settings.spp.to_string(),
+        "--seed".into(),
+        settings.seed.to_string(),
+    ]);
+    coord_args.extend([
+        "--light-sampler".into(),
+        settings.light_sampler.name().into(),
+        "--sampler".into(),
+        settings.sampler.name().into(),
+    ]);
+    if let Some(d) = settings.max_depth {
+        coord_args.extend(["--max-depth".into(), d.to_string()]);
+    }
+    if let Some(p) = &args.scene {
+        coord_args.insert(1, p.display().to_string());
+    }
+    let mut coordinator = Command::new(&exe)
+        .args(&coord_args)
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()?;
+    let stderr = coordinator.stderr.take().expect("piped");
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(stderr));
+    let mut url = None;
+    for line in lines.by_ref() {
+        let line = line?;
+        if let Some(rest) = line.split("listening on ").nth(1) {
+            url = rest.split(':').take(2).collect::<Vec<_>>().join(":").into();
+            break;
+        }
+    }
+    let url = format!(
+        "http://{}",
+        url.ok_or_else(|| anyhow::anyhow!("the coordinator did not start"))?
+    );
+    let start = Instant::now();
+    let mut workers = Vec::new();
+    for _ in 0..2 {
+        workers.push(
+            Command::new(&exe)
+                .args([
+                    "worker",
+                    "--coordinator",
+                    &url,
+                    "--threads",
+                    &(threads / 2).max(1).to_string(),
+                ])
+                .stderr(Stdio::null())
+                .spawn()?,
+        );
+    }
+    let mut seconds = None;
+    for line in lines {
+        let line = line?;
+        if let Some(rest) = line.strip_prefix("rendered ") {
+            // "... , 1.23 s, ..." : the coordinator's own render time.
+            seconds = rest
+                .split(", ")
+                .find_map(|f| f.strip_suffix(" s").and_then(|v| v.parse::<f64>().ok()));
+        }
+    }
+    coordinator.wait()?;
+    for mut w in workers {
+        w.wait()?;
+    }
+    let seconds = seconds.unwrap_or_else(|| start.elapsed().as_secs_f64());
+    let rate = samples / seconds / 1e6;
+    println!(
+        "{:<36} {:>8.2} s {:>8.3} Msamples/s ({:+.1} %)",
+        "coordinator + 2 worker processes",
+        seconds,
+        rate,
+        (rate / plain_rate - 1.0) * 100.0
+    );
+    let same = std::fs::read(dir.join("farm.exr"))? == std::fs::read(dir.join("embedded.exr"))?;
+    println!("farm and embedded EXRs byte-identical: {same}");
+    let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }

@@ -2,6 +2,7 @@
 
 mod bench;
 mod farm;
+mod loadgen;
 mod metrics;
 
 use std::path::{Path, PathBuf};
@@ -35,6 +36,8 @@ enum Command {
     Worker(farm::WorkerArgs),
     /// Print speed and error figures for a scene (Mrays/s, Msamples/s, path length, efficiency).
     Bench(bench::BenchArgs),
+    /// Coordinator capacity: play many workers submitting tiny batches; print results/s and CPU.
+    Loadgen(loadgen::LoadgenArgs),
 }
 
 /// Settings that change the estimate; each overrides the scene file's `[render]` value.
@@ -173,6 +176,7 @@ fn main() {
         Command::Coordinator(a) => farm::coordinator(a),
         Command::Worker(a) => farm::worker(a),
         Command::Bench(a) => bench::run(a),
+        Command::Loadgen(a) => loadgen::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -83,13 +83,17 @@ pub struct JobCounters {
 pub struct JobState {
     plan: Plan,
     film: Film,
-    /// Batches waiting for a worker, in hand-out order.
-    queue: VecDeque<BatchId>,
+    /// The next never-leased batch, as a dense index in hand-out order (the queue is lazy, so a
+    /// job of millions of batches costs no memory for it).
+    fresh: usize,
+    /// Batches whose leases ended unfinished: handed out before fresh ones, in order.
+    requeued: VecDeque<BatchId>,
     /// Outstanding batch → (workers holding it, when it was first leased).
     outstanding: HashMap<BatchId, (Vec<String>, Instant)>,
     /// Batch → every worker that ever held it and has not yet delivered it.
     ever_held: HashMap<BatchId, Vec<String>>,
-    merged: Vec<bool>,
+    /// One bit per batch (dense index): merged.
+    merged: Vec<u64>,
     workers: HashMap<String, Worker>,
     next_worker: u64,
     counters: JobCounters,
@@ -102,26 +106,19 @@ impl JobState {
     /// A job over `width × height` pixels; `merged` lists batches already done (with their sums
     /// already in `film`), e.g. recovered from a journal.
     pub fn new(plan: Plan, film: Film, merged: &HashSet<BatchId>) -> JobState {
-        let mut done = vec![false; plan.batch_count()];
-        for b in merged {
-            if plan.contains(*b) {
-                done[plan.index(*b)] = true;
-            }
+        let mut done = vec![0u64; plan.batch_count().div_ceil(64)];
+        let mut counters = JobCounters::default();
+        for b in merged.iter().filter(|b| plan.contains(**b)) {
+            let i = plan.index(*b);
+            done[i / 64] |= 1 << (i % 64);
+            counters.merged += 1;
+            counters.samples_merged += plan.batch_samples(*b);
         }
-        let queue = plan.order().filter(|b| !done[plan.index(*b)]).collect();
-        let counters = JobCounters {
-            merged: done.iter().filter(|d| **d).count() as u64,
-            samples_merged: merged
-                .iter()
-                .filter(|b| plan.contains(**b))
-                .map(|b| plan.batch_samples(*b))
-                .sum(),
-            ..Default::default()
-        };
         JobState {
             plan,
             film,
-            queue,
+            fresh: 0,
+            requeued: VecDeque::new(),
             outstanding: HashMap::new(),
             ever_held: HashMap::new(),
             merged: done,
@@ -147,6 +144,33 @@ impl JobState {
 
     pub fn stats(&self) -> PathStats {
         self.stats
+    }
+
+    fn is_merged(&self, b: BatchId) -> bool {
+        let i = self.plan.index(b);
+        self.merged[i / 64] & (1 << (i % 64)) != 0
+    }
+
+    fn set_merged(&mut self, b: BatchId) {
+        let i = self.plan.index(b);
+        self.merged[i / 64] |= 1 << (i % 64);
+    }
+
+    /// The next batch to hand out: unfinished ones whose lease ended first, then fresh ones.
+    fn pop_next(&mut self) -> Option<BatchId> {
+        while let Some(b) = self.requeued.pop_front() {
+            if !self.is_merged(b) && !self.outstanding.contains_key(&b) {
+                return Some(b);
+            }
+        }
+        while self.fresh < self.plan.batch_count() {
+            let b = self.plan.batch_at(self.fresh);
+            self.fresh += 1;
+            if !self.is_merged(b) && !self.outstanding.contains_key(&b) {
+                return Some(b);
+            }
+        }
+        None
     }
 
     pub fn is_complete(&self) -> bool {
@@ -236,7 +260,7 @@ impl JobState {
         let mut batches = Vec::new();
         let mut samples = 0.0;
         while batches.len() < MAX_LEASE_BATCHES && (batches.len() < 2 || samples < budget) {
-            let Some(b) = self.queue.pop_front() else {
+            let Some(b) = self.pop_next() else {
                 break;
             };
             samples += self.plan.batch_samples(b) as f64;
@@ -294,8 +318,7 @@ impl JobState {
             self.counters.rejected += 1;
             return Err(RequestError::NoSuchBatch(batch));
         }
-        let index = self.plan.index(batch);
-        if self.merged[index] {
+        if self.is_merged(batch) {
             self.counters.duplicates_dropped += 1;
             let complete = self.is_complete();
             if let Some(w) = self.workers.get_mut(worker) {
@@ -319,7 +342,7 @@ impl JobState {
             RequestError::BadSums(batch, e)
         })?;
         self.film.add_tile(&tile, &decoded);
-        self.merged[index] = true;
+        self.set_merged(batch);
         self.counters.merged += 1;
         self.counters.samples_merged += self.plan.batch_samples(batch);
         self.stats.add(&stats);
@@ -331,7 +354,6 @@ impl JobState {
             }
         }
         self.ever_held.remove(&batch);
-        self.queue.retain(|b| *b != batch);
         if self.is_complete() {
             // The reply tells the worker so.
             if let Some(w) = self.workers.get_mut(worker) {
@@ -374,7 +396,7 @@ impl JobState {
                 holders.retain(|h| h != worker);
                 if holders.is_empty() {
                     self.outstanding.remove(b);
-                    if !self.merged[self.plan.index(*b)] {
+                    if !self.is_merged(*b) {
                         back.push(*b);
                     }
                 }
@@ -382,7 +404,7 @@ impl JobState {
         }
         back.sort_by_key(|b| self.plan.index(*b));
         for b in back.iter().rev() {
-            self.queue.push_front(*b);
+            self.requeued.push_front(*b);
         }
         back.len()
     }

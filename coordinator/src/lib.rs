@@ -27,6 +27,8 @@ pub use plan::{BatchId, Plan};
 /// Default tile side and batch size (samples per pixel per batch).
 pub const DEFAULT_TILE: u32 = 32;
 pub const DEFAULT_BATCH_SPP: u32 = 16;
+/// The most batches a job may have (one bit each while it runs).
+pub const MAX_BATCHES: usize = 1 << 30;
 /// How long a finished job keeps answering so that workers learn it is done.
 const DONE_GRACE: Duration = Duration::from_secs(3);
 
@@ -134,6 +136,21 @@ fn check(config: &JobConfig) -> Result<(), CoordinatorError> {
     }
     if config.settings.spp == 0 {
         return Err(CoordinatorError::Config("--spp must be at least 1".into()));
+    }
+    let plan = Plan::new(
+        config.width,
+        config.height,
+        config.tile_size,
+        config.settings.spp,
+        config.batch_spp,
+    );
+    if plan.batch_count() > MAX_BATCHES {
+        return Err(CoordinatorError::Config(format!(
+            "the job has {} batches ({} tiles x {} passes), more than {MAX_BATCHES}: raise --tile or --batch-spp",
+            plan.batch_count(),
+            plan.tiles.len(),
+            plan.passes
+        )));
     }
     Ok(())
 }

@@ -50,6 +50,15 @@ impl Plan {
         b.pass as usize * self.tiles.len() + b.tile as usize
     }
 
+    /// The batch at dense index `i` (the inverse of [`index`](Self::index)).
+    pub fn batch_at(&self, i: usize) -> BatchId {
+        let n = self.tiles.len();
+        BatchId {
+            tile: (i % n) as u32,
+            pass: (i / n) as u32,
+        }
+    }
+
     pub fn contains(&self, b: BatchId) -> bool {
         (b.tile as usize) < self.tiles.len() && b.pass < self.passes
     }
@@ -93,6 +102,7 @@ mod tests {
         assert_eq!(order.len(), plan.batch_count());
         for (i, b) in order.iter().enumerate() {
             assert_eq!(plan.index(*b), i);
+            assert_eq!(plan.batch_at(i), *b);
         }
         assert!(order.windows(2).all(|w| w[0].pass <= w[1].pass));
     }
