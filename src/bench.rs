@@ -191,11 +191,18 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
     );
 
     let scene = Arc::new(scene);
+    let state = crate::farm::StateArgs {
+        state: Some(dir.join("embedded.state")),
+        fresh: true,
+        checkpoint_secs: 0,
+        no_journal: false,
+    };
     let embedded = crate::farm::render_embedded(
         bundle,
         scene.clone(),
         settings,
         &plan,
+        &state,
         dir.join("embedded.exr"),
         threads,
         false,
@@ -215,6 +222,9 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
         "coordinator".into(),
         "--listen".into(),
         "127.0.0.1:0".into(),
+        "--fresh".into(),
+        "--checkpoint-secs".into(),
+        "0".into(),
         "-o".into(),
     ];
     coord_args.push(dir.join("farm.exr").display().to_string());

@@ -6,7 +6,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use tessera_coordinator::{DEFAULT_BATCH_SPP, DEFAULT_TILE, JobConfig, JobSummary, Reporter};
@@ -73,6 +73,61 @@ pub struct PlanArgs {
     pub batch_spp: u32,
 }
 
+/// Crash safety: where the journal lives, starting over, checkpoints.
+#[derive(Args, Clone, Debug)]
+pub struct StateArgs {
+    /// The journal's folder. Default: `OUT.exr.tessera/` beside the output.
+    #[arg(long)]
+    pub state: Option<PathBuf>,
+    /// Discard the journal of an earlier run of this output and start over.
+    #[arg(long)]
+    pub fresh: bool,
+    /// Write the current image (with its sample-count channel) this often, in seconds; 0: only at
+    /// the end and on Ctrl-C/SIGTERM.
+    #[arg(long, default_value_t = 60)]
+    pub checkpoint_secs: u64,
+    /// Keep no journal: nothing survives a crash (for measuring the journal's cost).
+    #[arg(long, conflicts_with_all = ["state", "fresh"])]
+    pub no_journal: bool,
+}
+
+impl StateArgs {
+    fn apply(
+        &self,
+        output: &std::path::Path,
+    ) -> (Option<PathBuf>, bool, Option<std::time::Duration>) {
+        let dir = if self.no_journal {
+            None
+        } else {
+            Some(
+                self.state
+                    .clone()
+                    .unwrap_or_else(|| tessera_coordinator::default_state_dir(output)),
+            )
+        };
+        let every = (self.checkpoint_secs > 0)
+            .then(|| std::time::Duration::from_secs(self.checkpoint_secs));
+        (dir, self.fresh, every)
+    }
+}
+
+/// Resolves at the first Ctrl-C or SIGTERM.
+async fn interrupted() {
+    #[cfg(unix)]
+    {
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .expect("SIGTERM handler");
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
 #[derive(Args)]
 pub struct CoordinatorArgs {
     /// Scene file (TOML). Absent: the embedded Cornell box.
@@ -87,6 +142,8 @@ pub struct CoordinatorArgs {
     settings: SettingsArgs,
     #[command(flatten)]
     plan: PlanArgs,
+    #[command(flatten)]
+    state: StateArgs,
 }
 
 #[derive(Args)]
@@ -135,6 +192,20 @@ fn interrupts() -> watch::Receiver<u32> {
 }
 
 fn print_summary(summary: &JobSummary, settings: &RenderSettings, scene: &Scene) {
+    if !summary.complete {
+        eprintln!(
+            "stopped: wrote the current image to {} ({:.1} % of the samples); run the same command again to resume",
+            summary.output.display(),
+            100.0 * summary.samples_done as f64 / summary.total_samples.max(1) as f64
+        );
+        return;
+    }
+    if summary.resumed_batches > 0 {
+        eprintln!(
+            "resumed: {} batches came from the journal",
+            summary.resumed_batches
+        );
+    }
     let secs = summary.seconds.max(1e-9);
     let c = summary.counters;
     eprintln!(
@@ -162,11 +233,13 @@ fn print_summary(summary: &JobSummary, settings: &RenderSettings, scene: &Scene)
 }
 
 /// Render a job with an in-process coordinator and one in-process worker over loopback.
+#[allow(clippy::too_many_arguments)]
 pub fn render_embedded(
     bundle: Bundle,
     scene: Arc<Scene>,
     settings: RenderSettings,
     plan: &PlanArgs,
+    state: &StateArgs,
     output: PathBuf,
     threads: usize,
     show_progress: bool,
@@ -179,6 +252,7 @@ pub fn render_embedded(
             .context("cannot listen on loopback")?;
         let url = format!("http://{}", listener.local_addr()?);
         let hash = bundle.content_hash();
+        let (state_dir, fresh, checkpoint) = state.apply(&output);
         let config = JobConfig {
             bundle,
             width: scene.width,
@@ -187,16 +261,18 @@ pub fn render_embedded(
             tile_size: plan.tile,
             batch_spp: plan.batch_spp,
             output,
+            state_dir,
+            fresh,
+            checkpoint,
         };
-        let interrupts = interrupts();
-        let mut coordinator_stop = interrupts.clone();
+        // The embedded worker never sees Ctrl-C: the coordinator stops and writes the current
+        // image; the worker goes with the process.
+        let (_keep, worker_interrupts) = watch::channel(0u32);
         let coordinator = tokio::spawn(tessera_coordinator::run(
             listener,
             config,
             reporter.clone(),
-            async move {
-                let _ = coordinator_stop.changed().await;
-            },
+            interrupted(),
         ));
         let log_to = reporter.clone();
         let worker = tokio::spawn(remote::run(
@@ -215,7 +291,7 @@ pub fn render_embedded(
                 }),
                 preloaded: Some((hash, scene)),
             },
-            interrupts,
+            worker_interrupts,
         ));
         let summary = coordinator.await.context("the coordinator task failed")??;
         worker.abort();
@@ -247,6 +323,7 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
             args.plan.tile,
             args.plan.batch_spp
         ));
+        let (state_dir, fresh, checkpoint) = args.state.apply(&output);
         let config = JobConfig {
             bundle,
             width: scene.width,
@@ -255,20 +332,20 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
             tile_size: args.plan.tile,
             batch_spp: args.plan.batch_spp,
             output,
-        };
-        let shutdown = async {
-            let _ = tokio::signal::ctrl_c().await;
+            state_dir,
+            fresh,
+            checkpoint,
         };
         Ok::<_, anyhow::Error>(
-            tessera_coordinator::run(listener, config, reporter.clone(), shutdown).await?,
+            tessera_coordinator::run(listener, config, reporter.clone(), interrupted()).await?,
         )
     });
     reporter.finish();
     let summary = summary?;
-    if !summary.complete {
-        bail!("interrupted before the job completed: no image written");
-    }
     print_summary(&summary, &settings, &scene);
+    if !summary.complete {
+        std::process::exit(130);
+    }
     Ok(())
 }
 
@@ -305,6 +382,7 @@ pub fn render(
     scene_path: Option<&std::path::Path>,
     settings_args: &SettingsArgs,
     plan: &PlanArgs,
+    state: &StateArgs,
     output: Option<PathBuf>,
     threads: Option<u32>,
 ) -> Result<()> {
@@ -316,10 +394,19 @@ pub fn render(
         |n| n as usize,
     );
     let scene = Arc::new(scene);
-    let summary = render_embedded(bundle, scene.clone(), settings, plan, output, threads, true)?;
-    if !summary.complete {
-        bail!("interrupted before the render completed: no image written");
-    }
+    let summary = render_embedded(
+        bundle,
+        scene.clone(),
+        settings,
+        plan,
+        state,
+        output,
+        threads,
+        true,
+    )?;
     print_summary(&summary, &settings, &scene);
+    if !summary.complete {
+        std::process::exit(130);
+    }
     Ok(())
 }

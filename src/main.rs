@@ -93,6 +93,8 @@ struct RenderArgs {
     settings: SettingsArgs,
     #[command(flatten)]
     plan: farm::PlanArgs,
+    #[command(flatten)]
+    state: farm::StateArgs,
     /// Render threads. Default: all cores.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     threads: Option<u32>,
@@ -170,6 +172,7 @@ fn main() {
             a.scene.as_deref(),
             &a.settings,
             &a.plan,
+            &a.state,
             a.output,
             a.threads,
         ),

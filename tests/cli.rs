@@ -73,8 +73,13 @@ fn the_default_render_needs_no_flags() {
     );
     assert!(image.samples.unwrap().iter().all(|&n| n == 2));
     assert!(image.variance.is_some());
-    // Nothing but the output is left in the folder (no temporary file).
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    // Nothing but the output and its journal folder is left (no temporary file).
+    let mut left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["cornell-box.exr", "cornell-box.exr.tessera"]);
 }
 
 #[test]

@@ -107,12 +107,14 @@ impl JobState {
     /// already in `film`), e.g. recovered from a journal.
     pub fn new(plan: Plan, film: Film, merged: &HashSet<BatchId>) -> JobState {
         let mut done = vec![0u64; plan.batch_count().div_ceil(64)];
-        let mut counters = JobCounters::default();
+        let mut counters = JobCounters {
+            samples_merged: film.pixels.iter().map(|p| p.count).sum(),
+            ..Default::default()
+        };
         for b in merged.iter().filter(|b| plan.contains(**b)) {
             let i = plan.index(*b);
             done[i / 64] |= 1 << (i % 64);
             counters.merged += 1;
-            counters.samples_merged += plan.batch_samples(*b);
         }
         JobState {
             plan,
@@ -154,6 +156,29 @@ impl JobState {
     fn set_merged(&mut self, b: BatchId) {
         let i = self.plan.index(b);
         self.merged[i / 64] |= 1 << (i % 64);
+    }
+
+    /// Every sample range the film covers, per batch (for a journal snapshot): merged batches
+    /// whole, partial ones up to their first sample still to render.
+    pub fn coverage(&self) -> Vec<crate::journal::Coverage> {
+        let mut out = Vec::new();
+        for i in 0..self.plan.batch_count() {
+            let b = self.plan.batch_at(i);
+            let nominal = self.plan.samples(b.pass);
+            let end = if self.is_merged(b) {
+                Some(nominal.end)
+            } else {
+                self.plan.partial.get(&b).copied()
+            };
+            if let Some(end) = end {
+                out.push(crate::journal::Coverage {
+                    batch: b,
+                    begin: nominal.start,
+                    end,
+                });
+            }
+        }
+        out
     }
 
     /// The next batch to hand out: unfinished ones whose lease ended first, then fresh ones.
@@ -336,7 +361,7 @@ impl JobState {
             return Err(RequestError::NotLeased(batch));
         }
         let tile = self.plan.tiles[batch.tile as usize];
-        let count = self.plan.samples(batch.pass).len() as u64;
+        let count = self.plan.batch_range(batch).len() as u64;
         let decoded = decode_sums(sums, tile.pixel_count(), count).map_err(|e| {
             self.counters.rejected += 1;
             RequestError::BadSums(batch, e)

@@ -5,6 +5,7 @@
 //! arguments and passes Ctrl-C as `shutdown`.
 
 pub mod job;
+pub mod journal;
 pub mod plan;
 mod service;
 
@@ -22,6 +23,8 @@ use tokio::net::TcpListener;
 use tonic::transport::server::TcpIncoming;
 
 pub use job::{JobCounters, JobState};
+use journal::{Journal, JournalWriter};
+pub use journal::{JournalError, JournalHeader};
 pub use plan::{BatchId, Plan};
 
 /// Default tile side and batch size (samples per pixel per batch).
@@ -59,6 +62,23 @@ pub struct JobConfig {
     pub tile_size: u32,
     pub batch_spp: u32,
     pub output: PathBuf,
+    /// The journal's folder (`None`: no journal, nothing survives a crash).
+    pub state_dir: Option<PathBuf>,
+    /// Discard an existing journal and start over.
+    pub fresh: bool,
+    /// Write the current image (and compact the journal) this often; `None`: only at the end
+    /// and on shutdown.
+    pub checkpoint: Option<Duration>,
+}
+
+/// The default state folder of an output: `OUT.exr.tessera/` beside it.
+pub fn default_state_dir(output: &std::path::Path) -> PathBuf {
+    let mut name = output
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(".tessera");
+    output.with_file_name(name)
 }
 
 /// What a run did.
@@ -68,6 +88,11 @@ pub struct JobSummary {
     pub complete: bool,
     /// From the start of the run to the last batch merged (or to the shutdown).
     pub seconds: f64,
+    /// Batches found merged in the journal at start.
+    pub resumed_batches: u64,
+    /// Samples merged, of `total_samples`.
+    pub samples_done: u64,
+    pub total_samples: u64,
     pub counters: JobCounters,
     pub stats: PathStats,
     pub output: PathBuf,
@@ -77,12 +102,16 @@ pub struct JobSummary {
 pub enum CoordinatorError {
     #[error("{0}")]
     Config(String),
-    #[error("serving gRPC: {0}")]
+    #[error("serving gRPC")]
     Transport(#[from] tonic::transport::Error),
-    #[error("writing the image: {0}")]
+    #[error(transparent)]
     Output(#[from] exr_io::ExrError),
-    #[error("{0}")]
+    #[error(transparent)]
     Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Journal(#[from] JournalError),
+    #[error("stopping: {0}")]
+    Persistence(String),
 }
 
 /// The job's identity: a hash of the bundle and of every setting that changes pixels (the
@@ -155,8 +184,112 @@ fn check(config: &JobConfig) -> Result<(), CoordinatorError> {
     Ok(())
 }
 
+/// The fields that identify a job's journal: everything that changes pixels (the sample count
+/// excepted: more samples extend a job) and the plan's shape.
+pub fn journal_header(config: &JobConfig, bundle_hash: &[u8; 32]) -> JournalHeader {
+    let s = &config.settings;
+    let hex: String = bundle_hash.iter().map(|b| format!("{b:02x}")).collect();
+    let fields = [
+        ("scene bundle (content hash)", hex),
+        ("width", config.width.to_string()),
+        ("height", config.height.to_string()),
+        ("seed", s.seed.to_string()),
+        ("light_sampler", s.light_sampler.name().to_string()),
+        ("sampler", s.sampler.name().to_string()),
+        (
+            "max_depth",
+            s.max_depth
+                .map_or("unbounded".to_string(), |d| d.to_string()),
+        ),
+        ("tile", config.tile_size.to_string()),
+        ("batch_spp", config.batch_spp.to_string()),
+    ];
+    JournalHeader {
+        fields: fields
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect(),
+    }
+}
+
+/// Open the journal and rebuild the job from it: the film, merged batches, and partly covered
+/// ones (the old last pass of a job resumed with more samples).
+fn resume(
+    config: &JobConfig,
+    bundle_hash: &[u8; 32],
+    plan: &mut Plan,
+    reporter: &dyn Reporter,
+) -> Result<(Option<Journal>, Film, HashSet<BatchId>), CoordinatorError> {
+    let mut film = Film::new(config.width, config.height);
+    let mut merged = HashSet::new();
+    let Some(dir) = &config.state_dir else {
+        return Ok((None, film, merged));
+    };
+    let header = journal_header(config, bundle_hash);
+    let (journal, recovered) = Journal::open(
+        dir,
+        header,
+        config.width,
+        config.height,
+        &plan.tiles,
+        config.fresh,
+    )?;
+    if let Some(r) = recovered {
+        if let Some(w) = &r.warning {
+            reporter.log(&format!("warning: journal {}: {w}", dir.display()));
+        }
+        let most = r.covered.values().copied().max().unwrap_or(0);
+        for (b, end) in &r.covered {
+            if b.pass >= plan.passes || *end > plan.samples(b.pass).end {
+                return Err(CoordinatorError::Config(format!(
+                    "the journal in {} already holds samples up to {most} per pixel; rerun with --spp {most} or more, or --fresh to start over",
+                    dir.display()
+                )));
+            }
+            if *end == plan.samples(b.pass).end {
+                merged.insert(*b);
+            } else {
+                plan.partial.insert(*b, *end);
+            }
+        }
+        film = r.film;
+        reporter.log(&format!(
+            "resuming from {}: {} batches already merged ({} records)",
+            dir.display(),
+            merged.len(),
+            r.records
+        ));
+    }
+    Ok((Some(journal), film, merged))
+}
+
+/// Write the current image and compact the journal to one snapshot (both atomic).
+async fn checkpoint(
+    state: &Mutex<JobState>,
+    journal: Option<&JournalWriter>,
+    output: &std::path::Path,
+) -> Result<(), CoordinatorError> {
+    let (film, compacted) = {
+        let s = state.lock().expect("state lock");
+        let film = s.film().clone();
+        // Queued under the lock: every append before it is in the snapshot, none after.
+        let compacted = journal.map(|j| j.queue_compact(film.clone(), s.coverage()));
+        (film, compacted)
+    };
+    let output = output.to_path_buf();
+    tokio::task::spawn_blocking(move || exr_io::write_film(&output, &film))
+        .await
+        .map_err(|e| std::io::Error::other(e.to_string()))??;
+    if let Some(wait) = compacted {
+        wait.await
+            .unwrap_or_else(|_| Err("the journal thread is gone".into()))
+            .map_err(CoordinatorError::Persistence)?;
+    }
+    Ok(())
+}
+
 /// Serve one job on `listener` until it is complete (the EXR written, workers told) or
-/// `shutdown` resolves.
+/// `shutdown` resolves (the current image written, the journal kept for a resume).
 pub async fn run(
     listener: TcpListener,
     config: JobConfig,
@@ -166,18 +299,19 @@ pub async fn run(
     check(&config)?;
     let start = Instant::now();
     let bundle_hash = config.bundle.content_hash();
-    let plan = Plan::new(
+    let mut plan = Plan::new(
         config.width,
         config.height,
         config.tile_size,
         config.settings.spp,
         config.batch_spp,
     );
-    let state = Arc::new(Mutex::new(JobState::new(
-        plan,
-        Film::new(config.width, config.height),
-        &HashSet::new(),
-    )));
+    let (journal, film, merged_before) =
+        resume(&config, &bundle_hash, &mut plan, reporter.as_ref())?;
+    let resumed_batches = merged_before.len() as u64;
+    let state = Arc::new(Mutex::new(JobState::new(plan, film, &merged_before)));
+    let journal = journal.map(JournalWriter::start);
+    let failure = Arc::new(Mutex::new(None::<String>));
     let merged = Arc::new(tokio::sync::Notify::new());
     let job = tessera_proto::Job {
         job_id: job_id(&bundle_hash, &config.settings),
@@ -195,6 +329,8 @@ pub async fn run(
         job,
         reporter: reporter.clone(),
         merged: merged.clone(),
+        journal: journal.clone(),
+        failure: failure.clone(),
     };
     let server = CoordinatorServer::new(service)
         .max_decoding_message_size(max_message)
@@ -209,33 +345,52 @@ pub async fn run(
             }),
     );
 
-    // Wait for completion, expiring the leases of silent workers as time passes.
+    // Wait for completion, expiring the leases of silent workers and checkpointing as time
+    // passes.
     tokio::pin!(shutdown);
     let mut tick = tokio::time::interval(Duration::from_millis(250));
-    let complete = loop {
+    let mut next_checkpoint = config.checkpoint.map(|d| Instant::now() + d);
+    let outcome: Result<bool, CoordinatorError> = loop {
+        if let Some(e) = failure.lock().expect("failure lock").clone() {
+            break Err(CoordinatorError::Persistence(e));
+        }
         if state.lock().expect("state lock").is_complete() {
-            break true;
+            break Ok(true);
         }
         tokio::select! {
             _ = merged.notified() => {}
             _ = tick.tick() => {
-                let mut s = state.lock().expect("state lock");
-                s.expire(Instant::now());
-                for e in s.take_events() {
-                    reporter.log(&e);
+                {
+                    let mut s = state.lock().expect("state lock");
+                    s.expire(Instant::now());
+                    for e in s.take_events() {
+                        reporter.log(&e);
+                    }
+                }
+                if let (Some(at), Some(every)) = (next_checkpoint, config.checkpoint)
+                    && Instant::now() >= at
+                {
+                    if let Err(e) = checkpoint(&state, journal.as_ref(), &config.output).await {
+                        break Err(e);
+                    }
+                    next_checkpoint = Some(Instant::now() + every);
                 }
             }
-            _ = &mut shutdown => break false,
+            _ = &mut shutdown => break Ok(false),
         }
     };
-
     let seconds = start.elapsed().as_secs_f64();
-    if complete {
-        let film = state.lock().expect("state lock").film().clone();
-        let output = config.output.clone();
-        tokio::task::spawn_blocking(move || exr_io::write_film(&output, &film))
-            .await
-            .map_err(|e| std::io::Error::other(e.to_string()))??;
+    let complete = match outcome {
+        Ok(complete) => complete,
+        Err(e) => {
+            let _ = stop.send(());
+            let _ = serving.await;
+            return Err(e);
+        }
+    };
+    // The final image, or on shutdown the current one; the journal compacted either way.
+    let written = checkpoint(&state, journal.as_ref(), &config.output).await;
+    if written.is_ok() && complete {
         // Keep answering for a moment so connected workers learn that the job is done.
         let deadline = Instant::now() + DONE_GRACE;
         while Instant::now() < deadline && !state.lock().expect("state lock").all_told_done() {
@@ -246,10 +401,14 @@ pub async fn run(
     serving
         .await
         .map_err(|e| std::io::Error::other(e.to_string()))??;
+    written?;
     let s = state.lock().expect("state lock");
     Ok(JobSummary {
         complete,
         seconds,
+        resumed_batches,
+        samples_done: s.counters().samples_merged,
+        total_samples: s.total_samples(),
         counters: s.counters(),
         stats: s.stats(),
         output: config.output,

@@ -3,6 +3,7 @@
 //! spp))` of each of its pixels. Batches are handed out pass-major, so a stopped render is
 //! uniformly converged.
 
+use std::collections::HashMap;
 use std::ops::Range;
 
 use tessera_worker::Tile;
@@ -21,6 +22,9 @@ pub struct Plan {
     pub spp: u32,
     pub batch_spp: u32,
     pub passes: u32,
+    /// Batches whose first samples are already in the film (a job resumed with more samples
+    /// whose old last pass was shorter): batch → its first sample still to render.
+    pub partial: HashMap<BatchId, u32>,
 }
 
 impl Plan {
@@ -32,7 +36,17 @@ impl Plan {
             spp,
             batch_spp,
             passes: spp.div_ceil(batch_spp),
+            partial: HashMap::new(),
         }
+    }
+
+    /// The samples batch `b` still has to render: its pass's range, less any already-covered
+    /// start.
+    pub fn batch_range(&self, b: BatchId) -> Range<u32> {
+        let nominal = self.samples(b.pass);
+        self.partial
+            .get(&b)
+            .map_or(nominal.clone(), |&start| start..nominal.end)
     }
 
     /// The sample range of pass `pass`.
@@ -72,7 +86,7 @@ impl Plan {
 
     /// Samples of one batch over all its pixels.
     pub fn batch_samples(&self, b: BatchId) -> u64 {
-        self.tiles[b.tile as usize].pixel_count() as u64 * self.samples(b.pass).len() as u64
+        self.tiles[b.tile as usize].pixel_count() as u64 * self.batch_range(b).len() as u64
     }
 }
 

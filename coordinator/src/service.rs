@@ -17,6 +17,7 @@ use tonic::{Request, Response, Status};
 
 use crate::Reporter;
 use crate::job::{JobState, RequestError, SubmitOutcome};
+use crate::journal::{Coverage, JournalWriter};
 use crate::plan::BatchId;
 
 /// Milliseconds a worker with nothing to do waits before asking again.
@@ -28,8 +29,13 @@ pub struct CoordinatorService {
     pub(crate) bundle_hash: [u8; 32],
     pub(crate) job: Job,
     pub(crate) reporter: Arc<dyn Reporter>,
-    /// Woken whenever a batch is merged (the run loop checks for completion).
+    /// Woken whenever a batch is merged (the run loop checks for completion) or the journal
+    /// fails.
     pub(crate) merged: Arc<tokio::sync::Notify>,
+    /// Where merged batches are made durable before they are acknowledged (`None`: no journal).
+    pub(crate) journal: Option<JournalWriter>,
+    /// Set when the journal cannot be written: the coordinator must stop.
+    pub(crate) failure: Arc<Mutex<Option<String>>>,
 }
 
 fn peer<T>(r: &Request<T>) -> String {
@@ -133,7 +139,7 @@ impl Coordinator for CoordinatorService {
             .iter()
             .map(|b| {
                 let tile = plan.tiles[b.tile as usize];
-                let samples = plan.samples(b.pass);
+                let samples = plan.batch_range(*b);
                 tessera_proto::Batch {
                     tile: b.tile,
                     pass: b.pass,
@@ -188,18 +194,48 @@ impl Coordinator for CoordinatorService {
             tile: r.tile,
             pass: r.pass,
         };
-        let mut state = self.state.lock().expect("state lock");
-        let outcome = state
-            .submit(&r.worker_id, batch, &r.sums, stats, Instant::now())
-            .map_err(|e| self.status(e, &address))?;
-        let job_done = state.is_complete();
-        self.reporter.progress(
-            state.counters().samples_merged,
-            state.total_samples(),
-            state.worker_count(),
-        );
-        self.flush_events(&mut state);
-        drop(state);
+        let (outcome, durable, job_done) = {
+            let mut state = self.state.lock().expect("state lock");
+            let outcome = state
+                .submit(&r.worker_id, batch, &r.sums, stats, Instant::now())
+                .map_err(|e| self.status(e, &address))?;
+            // Queue the journal record under the lock, so appends and snapshots keep their order.
+            let durable = match (&self.journal, outcome) {
+                (Some(j), SubmitOutcome::Merged) => {
+                    let range = state.plan().batch_range(batch);
+                    Some(j.queue_append(
+                        Coverage {
+                            batch,
+                            begin: range.start,
+                            end: range.end,
+                        },
+                        r.sums,
+                    ))
+                }
+                _ => None,
+            };
+            let job_done = state.is_complete();
+            self.reporter.progress(
+                state.counters().samples_merged,
+                state.total_samples(),
+                state.worker_count(),
+            );
+            self.flush_events(&mut state);
+            (outcome, durable, job_done)
+        };
+        if let Some(wait) = durable {
+            // Acknowledge only once the batch is durable.
+            let result = wait
+                .await
+                .unwrap_or_else(|_| Err("the journal thread is gone".into()));
+            if let Err(e) = result {
+                *self.failure.lock().expect("failure lock") = Some(e.clone());
+                self.merged.notify_one();
+                return Err(Status::unavailable(format!(
+                    "the coordinator cannot persist results: {e}"
+                )));
+            }
+        }
         if outcome == SubmitOutcome::Merged {
             self.merged.notify_one();
         }

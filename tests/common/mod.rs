@@ -1,7 +1,11 @@
 //! Helpers shared by the end-to-end and statistical tests.
 #![allow(dead_code)]
 
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
 
 use tessera_worker::render::render_film;
 use tessera_worker::{Bundle, Film, RenderSettings, Scene};
@@ -128,4 +132,107 @@ pub fn image_mean(film: &Film) -> ([f64; 3], [f64; 3]) {
         }
     }
     (mean, var.map(f64::sqrt))
+}
+
+/// A child process killed and reaped on drop, with its stderr lines forwarded to a channel.
+pub struct Proc {
+    pub child: Child,
+    lines: mpsc::Receiver<String>,
+}
+
+impl Proc {
+    pub fn start(args: &[&str], dir: &Path) -> Proc {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tessera"))
+            .args(args)
+            .current_dir(dir)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let (tx, lines) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Proc { child, lines }
+    }
+
+    /// Wait for a stderr line containing `needle`; returns it.
+    pub fn wait_for(&self, needle: &str, timeout: Duration) -> String {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(line) if line.contains(needle) => return line,
+                Ok(_) => {}
+                Err(_) => panic!("no line containing {needle:?} within {timeout:?}"),
+            }
+        }
+    }
+
+    /// Wait for the process to exit; returns its success and remaining stderr.
+    pub fn wait(mut self, timeout: Duration) -> (bool, String) {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                std::thread::sleep(Duration::from_millis(50));
+                let rest: Vec<String> = self.lines.try_iter().collect();
+                return (status.success(), rest.join("\n"));
+            }
+            assert!(
+                Instant::now() < deadline,
+                "process did not exit within {timeout:?}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Start a coordinator on 127.0.0.1:0; returns it and its URL.
+pub fn coordinator(dir: &Path, extra: &[&str]) -> (Proc, String) {
+    let mut args = vec!["coordinator", "--listen", "127.0.0.1:0", "-o", "farm.exr"];
+    args.extend_from_slice(extra);
+    let c = Proc::start(&args, dir);
+    let line = c.wait_for("coordinator listening on ", Duration::from_secs(30));
+    let addr = line
+        .split("listening on ")
+        .nth(1)
+        .unwrap()
+        .split(':')
+        .take(2)
+        .collect::<Vec<_>>()
+        .join(":");
+    (c, format!("http://{addr}"))
+}
+
+pub fn worker(dir: &Path, url: &str, threads: &str) -> Proc {
+    Proc::start(&["worker", "--coordinator", url, "--threads", threads], dir)
+}
+
+/// `tessera render` of the same job, for the bytes to compare with.
+pub fn reference_render(dir: &Path, spp: &str) -> Vec<u8> {
+    let status = Command::new(env!("CARGO_BIN_EXE_tessera"))
+        .args(["render", "--fresh", "--spp", spp, "-o", "single.exr"])
+        .current_dir(dir)
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    std::fs::read(dir.join("single.exr")).unwrap()
 }

@@ -1,0 +1,678 @@
+//! The crash-safe journal of a job: every merged batch is appended (with its sums) and made
+//! durable before its submission is acknowledged, so `kill -9` at any moment loses at most the
+//! batches in flight.
+//!
+//! Why an append-only file and not an embedded database: the records are write-once and only
+//! ever read back whole, in order, at start-up; a log with per-record checksums and one
+//! `fdatasync` per group of records (group commit: every submission waiting at that moment) is
+//! the simplest structure with exactly the guarantees needed, and it keeps the write cost to
+//! the bytes of the sums plus one sync.
+//!
+//! File `journal` in the state folder:
+//! - a header record (the job's identity and plan parameters), then
+//! - batch records (tile, pass, sample range, sums) and snapshot records (every covered sample
+//!   range and the whole film's sums; written when the journal is compacted, as a new file that
+//!   atomically replaces the old one).
+//!
+//! Each record is framed as `magic "TSJ1" | kind u8 | length u64 | SHA-256(kind, length)[..4] |
+//! payload | SHA-256(kind, length, payload)[..8]`. On open, a damaged or incomplete *final* record (a write torn by a
+//! crash) is discarded with a warning and the file truncated to the last consistent record; a
+//! damaged record anywhere else is an error that names its offset: never a silently wrong image.
+
+use std::collections::HashMap;
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
+use tessera_worker::film::{Film, PixelSum};
+use tessera_worker::wire::{BYTES_PER_PIXEL, decode_sums, encode_sums};
+
+use crate::plan::BatchId;
+
+const MAGIC: &[u8; 4] = b"TSJ1";
+/// Magic, kind, length, and a check of the kind and length (so a damaged length is told from
+/// a write cut short).
+const FRAME: usize = 4 + 1 + 8 + 4;
+const CHECK: usize = 8;
+const KIND_HEADER: u8 = b'H';
+const KIND_BATCH: u8 = b'B';
+const KIND_SNAPSHOT: u8 = b'S';
+pub const JOURNAL_FILE: &str = "journal";
+
+/// What identifies a job and its plan; every field is compared on resume.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct JournalHeader {
+    pub fields: Vec<(String, String)>,
+}
+
+impl JournalHeader {
+    fn encode(&self) -> Vec<u8> {
+        self.fields
+            .iter()
+            .map(|(k, v)| format!("{k}={v}\n"))
+            .collect::<String>()
+            .into_bytes()
+    }
+
+    fn decode(bytes: &[u8]) -> Option<JournalHeader> {
+        let text = std::str::from_utf8(bytes).ok()?;
+        let fields = text
+            .lines()
+            .map(|l| {
+                l.split_once('=')
+                    .map(|(k, v)| (k.to_string(), v.to_string()))
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some(JournalHeader { fields })
+    }
+
+    /// What differs from `other`, in words ("seed: 0 → 1"); empty if they match.
+    pub fn differences(&self, other: &JournalHeader) -> Vec<String> {
+        let theirs: HashMap<&str, &str> = other
+            .fields
+            .iter()
+            .map(|(k, v)| (k.as_str(), v.as_str()))
+            .collect();
+        let mut out = Vec::new();
+        for (k, v) in &self.fields {
+            match theirs.get(k.as_str()) {
+                Some(t) if *t == v => {}
+                Some(t) => out.push(format!("{k}: {t} (journal) → {v} (now)")),
+                None => out.push(format!("{k}: absent from the journal")),
+            }
+        }
+        out
+    }
+}
+
+/// One covered sample range of one batch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Coverage {
+    pub batch: BatchId,
+    pub begin: u32,
+    pub end: u32,
+}
+
+/// What a journal held: the film and, per batch, how far its samples are covered.
+#[derive(Debug)]
+pub struct Recovered {
+    pub film: Film,
+    /// Batch → the end of its covered sample range (covered ranges are contiguous from the
+    /// batch's first sample).
+    pub covered: HashMap<BatchId, u32>,
+    pub records: usize,
+    /// A torn final record was discarded (said in words).
+    pub warning: Option<String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum JournalError {
+    #[error("state folder {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("journal {path}: {message}")]
+    Corrupt { path: String, message: String },
+    #[error(
+        "journal {path} belongs to another job ({}); rerun with the same scene and settings, or --fresh to start over",
+        .differences.join("; ")
+    )]
+    OtherJob {
+        path: String,
+        differences: Vec<String>,
+    },
+}
+
+fn checksum(kind: u8, payload: &[u8]) -> [u8; CHECK] {
+    let mut h = Sha256::new();
+    h.update([kind]);
+    h.update((payload.len() as u64).to_le_bytes());
+    h.update(payload);
+    let d = h.finalize();
+    d[..CHECK].try_into().expect("8 bytes")
+}
+
+fn frame_check(kind: u8, len: u64) -> [u8; 4] {
+    let d = Sha256::new()
+        .chain_update([kind])
+        .chain_update(len.to_le_bytes())
+        .finalize();
+    d[..4].try_into().expect("4 bytes")
+}
+
+fn frame(kind: u8, payload: &[u8], out: &mut Vec<u8>) {
+    out.extend_from_slice(MAGIC);
+    out.push(kind);
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&frame_check(kind, payload.len() as u64));
+    out.extend_from_slice(payload);
+    out.extend_from_slice(&checksum(kind, payload));
+}
+
+fn batch_payload(c: &Coverage, sums: &[u8]) -> Vec<u8> {
+    let mut p = Vec::with_capacity(16 + sums.len());
+    for v in [c.batch.tile, c.batch.pass, c.begin, c.end] {
+        p.extend_from_slice(&v.to_le_bytes());
+    }
+    p.extend_from_slice(sums);
+    p
+}
+
+fn snapshot_payload(film: &Film, covered: &[Coverage]) -> Vec<u8> {
+    let mut p = Vec::new();
+    p.extend_from_slice(&(covered.len() as u64).to_le_bytes());
+    for c in covered {
+        for v in [c.batch.tile, c.batch.pass, c.begin, c.end] {
+            p.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    p.extend_from_slice(&encode_sums(&film.pixels));
+    for px in &film.pixels {
+        p.extend_from_slice(&px.count.to_le_bytes());
+    }
+    p
+}
+
+fn u32_at(b: &[u8], i: usize) -> u32 {
+    u32::from_le_bytes(b[i..i + 4].try_into().expect("4 bytes"))
+}
+
+/// The journal of one job, open for appending.
+pub struct Journal {
+    dir: PathBuf,
+    file: File,
+    header: JournalHeader,
+    /// Bytes written since the last compaction.
+    pub bytes_since_compaction: u64,
+}
+
+impl Journal {
+    fn path(dir: &Path) -> PathBuf {
+        dir.join(JOURNAL_FILE)
+    }
+
+    fn io(dir: &Path) -> impl Fn(std::io::Error) -> JournalError + '_ {
+        move |source| JournalError::Io {
+            path: dir.display().to_string(),
+            source,
+        }
+    }
+
+    /// Open (or create) the journal in `dir` for a job of `width × height` pixels, tiles from
+    /// `tiles`. With `fresh`, any existing journal is discarded. Returns what it held.
+    pub fn open(
+        dir: &Path,
+        header: JournalHeader,
+        width: u32,
+        height: u32,
+        tiles: &[tessera_worker::Tile],
+        fresh: bool,
+    ) -> Result<(Journal, Option<Recovered>), JournalError> {
+        std::fs::create_dir_all(dir).map_err(Self::io(dir))?;
+        let path = Self::path(dir);
+        if fresh {
+            match std::fs::remove_file(&path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(Self::io(dir)(e)),
+            }
+        }
+        let recovered = if path.exists() {
+            Some(Self::recover(&path, &header, width, height, tiles)?)
+        } else {
+            None
+        };
+        if recovered.is_none() {
+            let mut bytes = Vec::new();
+            frame(KIND_HEADER, &header.encode(), &mut bytes);
+            tessera_worker::exr_io::write_atomically(&path, |w| w.write_all(&bytes))
+                .map_err(Self::io(dir))?;
+        }
+        let file = OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .map_err(Self::io(dir))?;
+        Ok((
+            Journal {
+                dir: dir.to_path_buf(),
+                file,
+                header,
+                bytes_since_compaction: 0,
+            },
+            recovered,
+        ))
+    }
+
+    fn recover(
+        path: &Path,
+        header: &JournalHeader,
+        width: u32,
+        height: u32,
+        tiles: &[tessera_worker::Tile],
+    ) -> Result<Recovered, JournalError> {
+        let shown = path.display().to_string();
+        let corrupt = |message: String| JournalError::Corrupt {
+            path: shown.clone(),
+            message,
+        };
+        let mut bytes = Vec::new();
+        File::open(path)
+            .and_then(|mut f| f.read_to_end(&mut bytes))
+            .map_err(|source| JournalError::Io {
+                path: shown.clone(),
+                source,
+            })?;
+        let mut records: Vec<(usize, u8, &[u8])> = Vec::new();
+        let mut offset = 0usize;
+        let mut warning = None;
+        while offset < bytes.len() {
+            let rest = &bytes[offset..];
+            let torn = |what: &str| {
+                format!(
+                    "discarded a damaged final record at byte {offset} ({what}): a write cut short by a crash; its batches will be rendered again"
+                )
+            };
+            if rest.len() < FRAME {
+                warning = Some(torn("incomplete frame"));
+                break;
+            }
+            if &rest[..4] != MAGIC {
+                return Err(corrupt(format!(
+                    "byte {offset}: not a record (bad magic); the file is damaged; --fresh starts over"
+                )));
+            }
+            let kind = rest[4];
+            let len = u64::from_le_bytes(rest[5..13].try_into().expect("8 bytes"));
+            if rest[13..17] != frame_check(kind, len) {
+                return Err(corrupt(format!(
+                    "byte {offset}: damaged record header; the file is damaged; --fresh starts over"
+                )));
+            }
+            let total = (FRAME as u64)
+                .saturating_add(len)
+                .saturating_add(CHECK as u64);
+            if total > rest.len() as u64 {
+                warning = Some(torn("incomplete record"));
+                break;
+            }
+            let total = total as usize;
+            let payload = &rest[FRAME..FRAME + len as usize];
+            if rest[FRAME + len as usize..total] != checksum(kind, payload) {
+                if offset + total == bytes.len() {
+                    warning = Some(torn("checksum mismatch"));
+                    break;
+                }
+                return Err(corrupt(format!(
+                    "byte {offset}: record checksum mismatch in the middle of the journal; the file is damaged; --fresh starts over"
+                )));
+            }
+            records.push((offset, kind, payload));
+            offset += total;
+        }
+        let Some(&(_, KIND_HEADER, first)) = records.first() else {
+            return Err(corrupt("no header: not a tessera journal".into()));
+        };
+        let theirs =
+            JournalHeader::decode(first).ok_or_else(|| corrupt("unreadable header".into()))?;
+        let differences = header.differences(&theirs);
+        if !differences.is_empty() {
+            return Err(JournalError::OtherJob {
+                path: shown,
+                differences,
+            });
+        }
+
+        let mut film = Film::new(width, height);
+        let mut covered: HashMap<BatchId, u32> = HashMap::new();
+        // Add a covered range; false if a snapshot already covers it.
+        let cover = |covered: &mut HashMap<BatchId, u32>,
+                     c: Coverage,
+                     at: usize|
+         -> Result<bool, JournalError> {
+            if c.batch.tile as usize >= tiles.len() || c.begin >= c.end {
+                return Err(corrupt(format!(
+                    "byte {at}: a record for a batch outside the job"
+                )));
+            }
+            match covered.get(&c.batch) {
+                Some(&end) if c.end <= end => Ok(false),
+                Some(&end) if c.begin != end => Err(corrupt(format!(
+                    "byte {at}: a record that does not continue its batch's samples"
+                ))),
+                _ => {
+                    covered.insert(c.batch, c.end);
+                    Ok(true)
+                }
+            }
+        };
+        for &(at, kind, payload) in &records[1..] {
+            match kind {
+                KIND_BATCH => {
+                    if payload.len() < 16 {
+                        return Err(corrupt(format!("byte {at}: short batch record")));
+                    }
+                    let c = Coverage {
+                        batch: BatchId {
+                            tile: u32_at(payload, 0),
+                            pass: u32_at(payload, 4),
+                        },
+                        begin: u32_at(payload, 8),
+                        end: u32_at(payload, 12),
+                    };
+                    if cover(&mut covered, c, at)? {
+                        let tile = tiles[c.batch.tile as usize];
+                        let sums = decode_sums(
+                            &payload[16..],
+                            tile.pixel_count(),
+                            (c.end - c.begin) as u64,
+                        )
+                        .map_err(|e| corrupt(format!("byte {at}: {e}")))?;
+                        film.add_tile(&tile, &sums);
+                    }
+                }
+                KIND_SNAPSHOT => {
+                    let n = u64::from_le_bytes(
+                        payload
+                            .get(..8)
+                            .ok_or_else(|| corrupt(format!("byte {at}: short snapshot")))?
+                            .try_into()
+                            .expect("8"),
+                    );
+                    let pixels = film.pixels.len();
+                    let expected = 8 + n as usize * 16 + pixels * (BYTES_PER_PIXEL + 8);
+                    if payload.len() != expected {
+                        return Err(corrupt(format!("byte {at}: snapshot of the wrong size")));
+                    }
+                    covered.clear();
+                    for i in 0..n as usize {
+                        let o = 8 + i * 16;
+                        let c = Coverage {
+                            batch: BatchId {
+                                tile: u32_at(payload, o),
+                                pass: u32_at(payload, o + 4),
+                            },
+                            begin: u32_at(payload, o + 8),
+                            end: u32_at(payload, o + 12),
+                        };
+                        cover(&mut covered, c, at)?;
+                    }
+                    let sums_at = 8 + n as usize * 16;
+                    let counts_at = sums_at + pixels * BYTES_PER_PIXEL;
+                    let sums = decode_sums(&payload[sums_at..counts_at], pixels, 0)
+                        .map_err(|e| corrupt(format!("byte {at}: {e}")))?;
+                    film.pixels = sums
+                        .into_iter()
+                        .enumerate()
+                        .map(|(i, p)| PixelSum {
+                            count: u64::from_le_bytes(
+                                payload[counts_at + i * 8..counts_at + i * 8 + 8]
+                                    .try_into()
+                                    .expect("8"),
+                            ),
+                            ..p
+                        })
+                        .collect();
+                }
+                _ => return Err(corrupt(format!("byte {at}: unknown record kind {kind}"))),
+            }
+        }
+        if warning.is_some() {
+            // Cut the torn tail so that appends continue from a consistent file.
+            let file = OpenOptions::new()
+                .write(true)
+                .open(path)
+                .map_err(|source| JournalError::Io {
+                    path: shown.clone(),
+                    source,
+                })?;
+            file.set_len(offset as u64)
+                .and_then(|_| file.sync_all())
+                .map_err(|source| JournalError::Io {
+                    path: shown.clone(),
+                    source,
+                })?;
+        }
+        Ok(Recovered {
+            film,
+            covered,
+            records: records.len() - 1,
+            warning,
+        })
+    }
+
+    /// Append batch records and make them durable (one `fdatasync` for all of them).
+    pub fn append(&mut self, records: &[(Coverage, Vec<u8>)]) -> std::io::Result<()> {
+        let mut bytes = Vec::new();
+        for (c, sums) in records {
+            frame(KIND_BATCH, &batch_payload(c, sums), &mut bytes);
+        }
+        self.file.write_all(&bytes)?;
+        self.file.sync_data()?;
+        self.bytes_since_compaction += bytes.len() as u64;
+        Ok(())
+    }
+
+    /// Replace the journal by a header and one snapshot of `film` with its `covered` ranges
+    /// (atomically: temporary file, fsync, rename).
+    pub fn compact(&mut self, film: &Film, covered: &[Coverage]) -> std::io::Result<()> {
+        let mut bytes = Vec::new();
+        frame(KIND_HEADER, &self.header.encode(), &mut bytes);
+        frame(KIND_SNAPSHOT, &snapshot_payload(film, covered), &mut bytes);
+        let path = Self::path(&self.dir);
+        tessera_worker::exr_io::write_atomically(&path, |w| w.write_all(&bytes))?;
+        self.file = OpenOptions::new().append(true).open(&path)?;
+        self.bytes_since_compaction = 0;
+        Ok(())
+    }
+}
+
+/// A request to the journal's writer thread.
+enum Command {
+    Append(
+        Coverage,
+        Vec<u8>,
+        tokio::sync::oneshot::Sender<Result<(), String>>,
+    ),
+    Compact(
+        Box<Film>,
+        Vec<Coverage>,
+        tokio::sync::oneshot::Sender<Result<(), String>>,
+    ),
+}
+
+/// The journal's owner: a thread that appends records in groups (everything queued when it
+/// wakes: one `fdatasync` for all) and compacts on request, in the order requests were made.
+/// After a failed write every later request fails too: the coordinator must stop.
+#[derive(Clone)]
+pub struct JournalWriter {
+    tx: std::sync::mpsc::Sender<Command>,
+}
+
+/// How many records one group commit may hold at most.
+const GROUP: usize = 512;
+
+impl JournalWriter {
+    pub fn start(mut journal: Journal) -> JournalWriter {
+        let (tx, rx) = std::sync::mpsc::channel::<Command>();
+        std::thread::Builder::new()
+            .name("journal".into())
+            .spawn(move || {
+                let mut failed: Option<String> = None;
+                while let Ok(first) = rx.recv() {
+                    let mut commands = vec![first];
+                    while commands.len() < GROUP {
+                        match rx.try_recv() {
+                            Ok(c) => commands.push(c),
+                            Err(_) => break,
+                        }
+                    }
+                    let mut appends: Vec<(Coverage, Vec<u8>)> = Vec::new();
+                    let mut waiting = Vec::new();
+                    for c in commands {
+                        match c {
+                            Command::Append(cov, sums, done) => {
+                                appends.push((cov, sums));
+                                waiting.push(done);
+                            }
+                            Command::Compact(film, covered, done) => {
+                                // Keep the order: what was queued before the snapshot goes first.
+                                let r =
+                                    flush(&mut journal, &mut appends, &mut waiting, &mut failed);
+                                let r = r.and_then(|_| {
+                                    journal.compact(&film, &covered).map_err(|e| {
+                                        let m = format!("cannot compact the journal: {e}");
+                                        failed = Some(m.clone());
+                                        m
+                                    })
+                                });
+                                let _ = done.send(r);
+                            }
+                        }
+                    }
+                    let _ = flush(&mut journal, &mut appends, &mut waiting, &mut failed);
+                }
+            })
+            .expect("start the journal thread");
+        JournalWriter { tx }
+    }
+
+    /// Queue an append without waiting (call while holding the job's lock, to keep the order
+    /// of appends and snapshots); the returned receiver resolves once it is durable.
+    pub fn queue_append(
+        &self,
+        coverage: Coverage,
+        sums: Vec<u8>,
+    ) -> tokio::sync::oneshot::Receiver<Result<(), String>> {
+        let (done, wait) = tokio::sync::oneshot::channel();
+        let _ = self.tx.send(Command::Append(coverage, sums, done));
+        wait
+    }
+
+    /// Queue a compaction to a snapshot of `film` (same ordering rule as `queue_append`).
+    pub fn queue_compact(
+        &self,
+        film: Film,
+        covered: Vec<Coverage>,
+    ) -> tokio::sync::oneshot::Receiver<Result<(), String>> {
+        let (done, wait) = tokio::sync::oneshot::channel();
+        let _ = self
+            .tx
+            .send(Command::Compact(Box::new(film), covered, done));
+        wait
+    }
+}
+
+fn flush(
+    journal: &mut Journal,
+    appends: &mut Vec<(Coverage, Vec<u8>)>,
+    waiting: &mut Vec<tokio::sync::oneshot::Sender<Result<(), String>>>,
+    failed: &mut Option<String>,
+) -> Result<(), String> {
+    if appends.is_empty() {
+        return failed.clone().map_or(Ok(()), Err);
+    }
+    let result = match failed.clone() {
+        Some(m) => Err(m),
+        None => journal.append(appends).map_err(|e| {
+            let m = format!("cannot write the journal: {e}");
+            *failed = Some(m.clone());
+            m
+        }),
+    };
+    appends.clear();
+    for w in waiting.drain(..) {
+        let _ = w.send(result.clone());
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tessera_worker::film::plan_tiles;
+
+    fn header(seed: &str) -> JournalHeader {
+        JournalHeader {
+            fields: vec![("job".into(), "x".into()), ("seed".into(), seed.into())],
+        }
+    }
+
+    fn sums(n: usize, v: f32, count: u32) -> Vec<u8> {
+        let mut p = PixelSum::default();
+        for _ in 0..count {
+            p.add_sample(glam::Vec3A::splat(v));
+        }
+        encode_sums(&vec![p; n])
+    }
+
+    #[test]
+    fn records_survive_reopening_and_compaction() {
+        let dir = std::env::temp_dir().join(format!("tessera-journal-{}", std::process::id()));
+        let tiles = plan_tiles(8, 4, 4);
+        let (mut j, none) = Journal::open(&dir, header("0"), 8, 4, &tiles, true).unwrap();
+        assert!(none.is_none());
+        let c0 = Coverage {
+            batch: BatchId { tile: 0, pass: 0 },
+            begin: 0,
+            end: 2,
+        };
+        let c1 = Coverage {
+            batch: BatchId { tile: 1, pass: 0 },
+            begin: 0,
+            end: 2,
+        };
+        j.append(&[(c0, sums(16, 1.0, 2))]).unwrap();
+        drop(j);
+        let (mut j, r) = Journal::open(&dir, header("0"), 8, 4, &tiles, false).unwrap();
+        let r = r.unwrap();
+        assert_eq!(r.covered.get(&c0.batch), Some(&2));
+        assert_eq!(r.film.pixels[0].count, 2);
+        j.compact(&r.film, &[c0]).unwrap();
+        j.append(&[(c1, sums(16, 3.0, 2))]).unwrap();
+        drop(j);
+        let (_, r) = Journal::open(&dir, header("0"), 8, 4, &tiles, false).unwrap();
+        let r = r.unwrap();
+        assert_eq!(r.covered.len(), 2);
+        assert_eq!(r.film.pixels[4].mean(), [3.0; 3]);
+        assert_eq!(r.film.pixels[0].mean(), [1.0; 3]);
+
+        // Another job's settings: refused, naming what changed.
+        let e = Journal::open(&dir, header("1"), 8, 4, &tiles, false)
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("seed: 0 (journal) → 1 (now)"), "{e}");
+
+        // A torn tail is cut off with a warning; a flipped byte in the middle is an error.
+        let path = dir.join(JOURNAL_FILE);
+        let good = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &good[..good.len() - 5]).unwrap();
+        let (_, r) = Journal::open(&dir, header("0"), 8, 4, &tiles, false).unwrap();
+        let r = r.unwrap();
+        assert!(r.warning.is_some());
+        assert_eq!(
+            r.covered.len(),
+            1,
+            "the torn batch is dropped, the snapshot kept"
+        );
+        let mut flipped = good.clone();
+        flipped[60] ^= 0x10; // inside the snapshot, which another record follows
+        std::fs::write(&path, &flipped).unwrap();
+        let e = Journal::open(&dir, header("0"), 8, 4, &tiles, false)
+            .err()
+            .unwrap();
+        assert!(matches!(e, JournalError::Corrupt { .. }), "{e}");
+        // A damaged length is told from a torn write.
+        let mut flipped = good.clone();
+        // The header record is FRAME + 13 payload bytes + CHECK; the snapshot's length follows
+        // its magic and kind.
+        flipped[FRAME + 13 + CHECK + 6] ^= 0x40;
+        std::fs::write(&path, &flipped).unwrap();
+        let e = Journal::open(&dir, header("0"), 8, 4, &tiles, false)
+            .err()
+            .unwrap();
+        assert!(matches!(e, JournalError::Corrupt { .. }), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
