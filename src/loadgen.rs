@@ -1,7 +1,8 @@
 //! `tessera loadgen`: coordinator capacity. Starts a coordinator process on loopback with a job
 //! of tiny batches, plays many workers against it (each leases a few batches at a time and
 //! submits valid, all-zero sums at once), and reports merged results per second and the
-//! coordinator's CPU use, measured from /proc over the same interval.
+//! coordinator's CPU use, measured from /proc over the same interval. The coordinator keeps its
+//! journal as usual (every result made durable before it is acknowledged).
 
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -161,6 +162,7 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
     let _ = coordinator.kill();
     let _ = coordinator.wait();
     let _ = std::fs::remove_file(&out);
+    let _ = std::fs::remove_dir_all(tessera_coordinator::default_state_dir(&out));
     let ((results, lease_calls, secs), cpu) = (seconds, cpu);
     println!(
         "coordinator capacity: {} simulated workers, {}x{} tiles ({} bytes a result), {:.1} s",
