@@ -20,10 +20,16 @@ use crate::SettingsArgs;
 /// drawn only when stderr is a terminal; log lines are always printed.
 pub struct BarReporter {
     bar: ProgressBar,
+    /// Leave out workers joining and leaving (the embedded farm's one worker).
+    quiet_workers: bool,
 }
 
 impl BarReporter {
     pub fn new(show: bool) -> BarReporter {
+        BarReporter::with_workers_logged(show, true)
+    }
+
+    pub fn with_workers_logged(show: bool, log_workers: bool) -> BarReporter {
         let bar = if show {
             ProgressBar::new(0)
         } else {
@@ -35,7 +41,10 @@ impl BarReporter {
             )
             .expect("valid template"),
         );
-        BarReporter { bar }
+        BarReporter {
+            bar,
+            quiet_workers: !log_workers,
+        }
     }
 
     pub fn finish(&self) {
@@ -45,6 +54,12 @@ impl BarReporter {
 
 impl Reporter for BarReporter {
     fn log(&self, line: &str) {
+        if self.quiet_workers
+            && line.starts_with("worker ")
+            && (line.ends_with(" joined") || line.contains(") left ("))
+        {
+            return;
+        }
         if self.bar.is_hidden() {
             eprintln!("{line}");
         } else {
@@ -245,7 +260,7 @@ pub fn render_embedded(
     show_progress: bool,
 ) -> Result<JobSummary> {
     let rt = runtime()?;
-    let reporter = Arc::new(BarReporter::new(show_progress));
+    let reporter = Arc::new(BarReporter::with_workers_logged(show_progress, false));
     let result = rt.block_on(async {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await

@@ -1,9 +1,11 @@
 //! `tessera`: the command line. Thin: parse arguments, set up output, call into the crates.
 
 mod bench;
+mod converge;
 mod farm;
 mod loadgen;
 mod metrics;
+mod plot;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -38,6 +40,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Coordinator capacity: play many workers submitting tiny batches; print results/s and CPU.
     Loadgen(loadgen::LoadgenArgs),
+    /// Speed against error: RMSE, bias and efficiency of estimator variants over doubling spp.
+    Converge(converge::ConvergeArgs),
 }
 
 /// Settings that change the estimate; each overrides the scene file's `[render]` value.
@@ -180,6 +184,7 @@ fn main() {
         Command::Worker(a) => farm::worker(a),
         Command::Bench(a) => bench::run(a),
         Command::Loadgen(a) => loadgen::run(a),
+        Command::Converge(a) => converge::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

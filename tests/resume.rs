@@ -83,9 +83,9 @@ fn chaos_kills_change_no_byte() {
     }
     let (ok, log) = c.wait(Duration::from_secs(180));
     assert!(ok, "the coordinator failed: {log}");
-    for w in workers {
-        let _ = w.wait(Duration::from_secs(30));
-    }
+    // Workers told that the job is done exit; one that was reconnecting when the coordinator
+    // finished keeps retrying (as a farm worker should) and is reaped here.
+    drop(workers);
     assert!(kills.0 + kills.1 == 5);
     let farm = std::fs::read(dir.path().join("farm.exr")).unwrap();
     assert_eq!(
@@ -242,8 +242,16 @@ fn sigterm_writes_the_current_image_and_the_same_command_resumes() {
         &["render", "--spp", "256", "-o", "t.exr", "--threads", "1"],
         dir.path(),
     );
-    r.wait_for("joined", Duration::from_secs(30));
-    std::thread::sleep(Duration::from_millis(1500));
+    // Wait until some batches are merged (the journal grows), then interrupt.
+    let journal = dir.path().join("t.exr.tessera/journal");
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while std::fs::metadata(&journal).map_or(0, |m| m.len()) < 1_000_000 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the render did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let pid = r.child.id().to_string();
     assert!(
         Command::new("kill")

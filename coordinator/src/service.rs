@@ -189,6 +189,7 @@ impl Coordinator for CoordinatorService {
             segments: s.segments,
             paths: s.paths,
             non_finite: s.non_finite,
+            ..PathStats::default()
         });
         let batch = BatchId {
             tile: r.tile,

@@ -13,9 +13,12 @@ use crate::scene::{RenderSettings, Scene};
 /// Path segments before Russian roulette may end a path (Mitsuba's `rr_depth` default; measured
 /// best for efficiency among 3, 4, 5, 7, 10 on the Cornell box).
 pub const RR_START_DEPTH: u32 = 5;
-/// Bounds of the survival probability `P` (so even bright paths end: finite cost).
+/// Bounds of the survival probability `P = clamp(max β, RR_MIN, RR_MAX)`. The upper bound is
+/// close to 1 on purpose: a survivor's throughput grows by ρ/P at each bounce, so its variance
+/// stays finite only while ρ²/P < 1; a bound of 0.95 (a common choice) gives scenes of albedo
+/// 0.99 infinite variance. Just under 1 it still ends every path of a closed ρ = 1 scene.
 pub const RR_MIN: f32 = 0.05;
-pub const RR_MAX: f32 = 0.95;
+pub const RR_MAX: f32 = 0.999;
 /// A shadow ray stops this fraction of its length short of the emitter (pbrt-v4's value).
 pub const SHADOW_EPSILON: f32 = 1e-4;
 
@@ -30,6 +33,10 @@ pub struct PathStats {
     pub paths: u64,
     /// Samples whose estimate was not finite and was replaced by zero: must stay 0.
     pub non_finite: u64,
+    /// The longest path, in segments.
+    pub max_segments: u64,
+    /// Paths by length: bucket k counts paths of [2^k, 2^(k+1)) segments (bucket 0: 0 or 1).
+    pub length_histogram: [u64; 16],
 }
 
 impl PathStats {
@@ -38,6 +45,34 @@ impl PathStats {
         self.segments += o.segments;
         self.paths += o.paths;
         self.non_finite += o.non_finite;
+        self.max_segments = self.max_segments.max(o.max_segments);
+        for (a, b) in self.length_histogram.iter_mut().zip(&o.length_histogram) {
+            *a += b;
+        }
+    }
+
+    /// Count one finished path of `segments` segments.
+    pub fn record_path(&mut self, segments: u64) {
+        self.paths += 1;
+        self.max_segments = self.max_segments.max(segments);
+        let bucket = (63 - segments.max(1).leading_zeros()) as usize;
+        self.length_histogram[bucket.min(15)] += 1;
+    }
+
+    /// The histogram in words: `1: n, 2-3: n, 4-7: n, …` (empty buckets left out), and the max.
+    pub fn histogram_text(&self) -> String {
+        let mut parts: Vec<String> = self
+            .length_histogram
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| **n > 0)
+            .map(|(k, n)| match k {
+                0 => format!("0-1: {n}"),
+                _ => format!("{}-{}: {n}", 1u64 << k, (1u64 << (k + 1)) - 1),
+            })
+            .collect();
+        parts.push(format!("max {}", self.max_segments));
+        parts.join(", ")
     }
 }
 

@@ -15,6 +15,7 @@ pub mod film;
 pub mod geometry;
 pub mod integrator;
 pub mod light;
+pub mod light_tree;
 pub mod remote;
 pub mod render;
 pub mod sampler;

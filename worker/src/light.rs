@@ -4,7 +4,12 @@
 
 use glam::Vec3A;
 
+use crate::light_tree::LightTree;
 use crate::scene::Emitter;
+
+/// Above this many emitters, `spatial` descends a light hierarchy instead of weighing every
+/// emitter at every shading point.
+pub const SPATIAL_EXACT_MAX: usize = 64;
 
 /// How direct lighting picks its one emitter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -32,6 +37,8 @@ pub struct LightSampler {
     cdf: Vec<f64>,
     /// `Φ_i / ΣΦ` (the `power` pmf).
     power_pmf: Vec<f32>,
+    /// The hierarchy `spatial` uses for many emitters.
+    tree: Option<LightTree>,
 }
 
 impl LightSampler {
@@ -48,10 +55,13 @@ impl LightSampler {
             .iter()
             .map(|e| (e.power as f64 / total) as f32)
             .collect();
+        let tree = (kind == LightSamplerKind::Spatial && emitters.len() > SPATIAL_EXACT_MAX)
+            .then(|| LightTree::build(emitters));
         LightSampler {
             kind,
             cdf,
             power_pmf,
+            tree,
         }
     }
 
@@ -83,6 +93,10 @@ impl LightSampler {
                     emitter: i,
                     pmf: self.power_pmf[i],
                 })
+            }
+            LightSamplerKind::Spatial if self.tree.is_some() => {
+                let (emitter, pmf) = self.tree.as_ref()?.sample(p, n, u)?;
+                Some(LightChoice { emitter, pmf })
             }
             LightSamplerKind::Spatial => {
                 let total: f32 = emitters.iter().map(|e| spatial_weight(e, p, n)).sum();
@@ -118,6 +132,9 @@ impl LightSampler {
         match self.kind {
             LightSamplerKind::Uniform => 1.0 / emitters.len() as f32,
             LightSamplerKind::Power => self.power_pmf[s],
+            LightSamplerKind::Spatial if self.tree.is_some() => {
+                self.tree.as_ref().map_or(0.0, |t| t.pmf(p, n, s))
+            }
             LightSamplerKind::Spatial => {
                 let total: f32 = emitters.iter().map(|e| spatial_weight(e, p, n)).sum();
                 if total > 0.0 {

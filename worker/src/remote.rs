@@ -287,6 +287,7 @@ pub async fn run(
         let session = Session {
             client,
             worker_id,
+            lights: Arc::new(LightSampler::new(settings.light_sampler, &scene.emitters)),
             scene,
             settings,
             pool: pool.clone(),
@@ -356,6 +357,8 @@ struct Session {
     client: CoordinatorClient<Channel>,
     worker_id: String,
     scene: Arc<Scene>,
+    /// Built once per session (a light hierarchy is not free).
+    lights: Arc<LightSampler>,
     settings: RenderSettings,
     pool: Arc<rayon::ThreadPool>,
     threads: usize,
@@ -382,7 +385,12 @@ impl Session {
     }
 
     fn spawn(&self, batch: tessera_proto::Batch, tx: &mpsc::UnboundedSender<BatchResult>) {
-        let (scene, settings, tx) = (self.scene.clone(), self.settings, tx.clone());
+        let (scene, lights, settings, tx) = (
+            self.scene.clone(),
+            self.lights.clone(),
+            self.settings,
+            tx.clone(),
+        );
         self.pool.spawn(move || {
             let start = Instant::now();
             let tile = Tile {
@@ -394,7 +402,6 @@ impl Session {
             let range = batch.sample_begin..batch.sample_end;
             let samples = tile.pixel_count() as u64 * range.len() as u64;
             let sums = catch_unwind(AssertUnwindSafe(|| {
-                let lights = LightSampler::new(settings.light_sampler, &scene.emitters);
                 let mut stats = PathStats::default();
                 let sums = render_tile(&scene, &lights, &settings, &tile, range, &mut stats);
                 (encode_sums(&sums), stats)

@@ -36,8 +36,9 @@ pub fn render_tile(
                 // A uniform position inside the pixel: the box filter.
                 let (u, v) = sampler.get_2d();
                 let dir = scene.camera.direction(x as f32 + u, y as f32 + v);
+                let before = stats.segments;
                 let l = radiance(scene, lights, settings, eye, dir, &mut sampler, stats);
-                stats.paths += 1;
+                stats.record_path(stats.segments - before);
                 if l.is_finite() && l.min_element() >= 0.0 {
                     sum.add_sample(l);
                 } else {
