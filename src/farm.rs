@@ -159,6 +159,16 @@ pub struct CoordinatorArgs {
     plan: PlanArgs,
     #[command(flatten)]
     state: StateArgs,
+    /// The shared token workers must present. Listening on a non-loopback address without
+    /// one, the coordinator generates one and prints it.
+    #[arg(long, env = "TESSERA_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// TLS certificate chain (PEM); with --tls-key, the coordinator speaks TLS.
+    #[arg(long, requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// TLS private key (PEM).
+    #[arg(long, requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -172,6 +182,13 @@ pub struct WorkerArgs {
     /// A name for the coordinator's log. Default: host name and process id.
     #[arg(long)]
     name: Option<String>,
+    /// The coordinator's shared token.
+    #[arg(long, env = "TESSERA_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// PEM certificate of the authority that signed the coordinator's TLS certificate (use an
+    /// https:// URL).
+    #[arg(long)]
+    ca: Option<PathBuf>,
 }
 
 pub fn runtime() -> Result<tokio::runtime::Runtime> {
@@ -279,6 +296,8 @@ pub fn render_embedded(
             state_dir,
             fresh,
             checkpoint,
+            token: None,
+            tls: None,
         };
         // The embedded worker never sees Ctrl-C: the coordinator stops and writes the current
         // image; the worker goes with the process.
@@ -305,6 +324,8 @@ pub fn render_embedded(
                     }
                 }),
                 preloaded: Some((hash, scene)),
+                token: None,
+                ca: None,
             },
             worker_interrupts,
         ));
@@ -339,6 +360,25 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
             args.plan.batch_spp
         ));
         let (state_dir, fresh, checkpoint) = args.state.apply(&output);
+        let token = match args.token.clone().filter(|t| !t.is_empty()) {
+            Some(t) => Some(t),
+            None if !args.listen.ip().is_loopback() => {
+                let t = tessera_coordinator::generate_token()?;
+                reporter.log(&format!(
+                    "listening on {} with no --token: generated one; start workers with --token {t} (or TESSERA_TOKEN={t})",
+                    args.listen
+                ));
+                Some(t)
+            }
+            None => None,
+        };
+        let tls = match (&args.tls_cert, &args.tls_key) {
+            (Some(c), Some(k)) => Some((
+                std::fs::read(c).with_context(|| format!("cannot read {}", c.display()))?,
+                std::fs::read(k).with_context(|| format!("cannot read {}", k.display()))?,
+            )),
+            _ => None,
+        };
         let config = JobConfig {
             bundle,
             width: scene.width,
@@ -350,6 +390,8 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
             state_dir,
             fresh,
             checkpoint,
+            token,
+            tls,
         };
         Ok::<_, anyhow::Error>(
             tessera_coordinator::run(listener, config, reporter.clone(), interrupted()).await?,
@@ -377,8 +419,15 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
             name: args.name.clone().unwrap_or_else(worker_name),
             log: Arc::new(|line: &str| eprintln!("{line}")),
             preloaded: None,
+            token: args.token.clone().filter(|t| !t.is_empty()),
+            ca: match &args.ca {
+                Some(p) => {
+                    Some(std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?)
+                }
+                None => None,
+            },
         };
-        remote::run(config, interrupts()).await
+        Ok::<_, anyhow::Error>(remote::run(config, interrupts()).await?)
     })?;
     let why = match summary.reason {
         StopReason::JobDone => "the job is complete",

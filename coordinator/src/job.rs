@@ -35,6 +35,8 @@ const MAX_HOLDERS: usize = 2;
 pub enum RequestError {
     #[error("unknown worker id {0:?} (join first)")]
     UnknownWorker(String),
+    #[error("too many workers ({0}); try again later")]
+    TooManyWorkers(usize),
     #[error("batch (tile {}, pass {}) does not exist in this job", .0.tile, .0.pass)]
     NoSuchBatch(BatchId),
     #[error("batch (tile {}, pass {}) was never leased to this worker", .0.tile, .0.pass)]
@@ -224,8 +226,17 @@ impl JobState {
         std::mem::take(&mut self.events)
     }
 
-    /// A new worker joins; returns its id.
-    pub fn join(&mut self, name: &str, address: &str, now: Instant) -> String {
+    /// A new worker joins; returns its id, or refuses it when [`crate::MAX_WORKERS`] are joined.
+    pub fn join(
+        &mut self,
+        name: &str,
+        address: &str,
+        now: Instant,
+    ) -> Result<String, RequestError> {
+        if self.workers.len() >= crate::MAX_WORKERS {
+            return Err(RequestError::TooManyWorkers(self.workers.len()));
+        }
+        let name: String = name.chars().take(128).collect();
         let id = format!("w{}", self.next_worker);
         self.next_worker += 1;
         self.events
@@ -241,7 +252,7 @@ impl JobState {
                 told_done: false,
             },
         );
-        id
+        Ok(id)
     }
 
     fn touch(&mut self, worker: &str, now: Instant) -> Result<&mut Worker, RequestError> {
@@ -484,7 +495,7 @@ mod tests {
     fn batches_go_out_pass_major_and_merge_once() {
         let mut s = state();
         let t = Instant::now();
-        let w = s.join("a", "127.0.0.1:1", t);
+        let w = s.join("a", "127.0.0.1:1", t).unwrap();
         let lease = s.lease(&w, 0.0, t).unwrap();
         assert_eq!(
             lease.batches,
@@ -540,8 +551,8 @@ mod tests {
     fn a_silent_worker_loses_its_leases_to_the_front_of_the_queue() {
         let mut s = state();
         let t = Instant::now();
-        let a = s.join("a", "x", t);
-        let b = s.join("b", "y", t);
+        let a = s.join("a", "x", t).unwrap();
+        let b = s.join("b", "y", t).unwrap();
         let lease_a = s.lease(&a, 0.0, t).unwrap();
         s.heartbeat(&b, t + WORKER_TIMEOUT).unwrap();
         s.expire(t + WORKER_TIMEOUT + Duration::from_millis(1));
@@ -563,8 +574,8 @@ mod tests {
     fn an_idle_worker_gets_a_backup_and_the_first_result_wins() {
         let mut s = JobState::new(Plan::new(4, 4, 4, 2, 2), Film::new(4, 4), &HashSet::new());
         let t = Instant::now();
-        let slow = s.join("slow", "x", t);
-        let fast = s.join("fast", "y", t);
+        let slow = s.join("slow", "x", t).unwrap();
+        let fast = s.join("fast", "y", t).unwrap();
         let only = s.lease(&slow, 0.0, t).unwrap().batches;
         assert_eq!(only.len(), 1);
         let backup = s.lease(&fast, 0.0, t).unwrap().batches;
@@ -591,7 +602,7 @@ mod tests {
             &HashSet::new(),
         );
         let t = Instant::now();
-        let w = s.join("a", "x", t);
+        let w = s.join("a", "x", t).unwrap();
         // 16 samples a batch; 1,600 samples/s × 1.5 s = 2,400 samples = 150 batches.
         assert_eq!(s.lease(&w, 1600.0, t).unwrap().batches.len(), 150);
     }

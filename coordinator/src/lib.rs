@@ -69,7 +69,32 @@ pub struct JobConfig {
     /// Write the current image (and compact the journal) this often; `None`: only at the end
     /// and on shutdown.
     pub checkpoint: Option<Duration>,
+    /// The shared token every call must present (`authorization: Bearer …`); `None`: none.
+    pub token: Option<String>,
+    /// TLS certificate chain and private key (PEM); `None`: plain HTTP/2.
+    pub tls: Option<(Vec<u8>, Vec<u8>)>,
 }
+
+/// Constant-time equality of two byte strings (no early exit on the first difference).
+pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    let mut diff = (a.len() ^ b.len()) as u8 | ((a.len() ^ b.len()) >> 8) as u8;
+    for i in 0..a.len().max(b.len()) {
+        diff |= a.get(i).copied().unwrap_or(0) ^ b.get(i).copied().unwrap_or(0xff);
+    }
+    diff == 0
+}
+
+/// A fresh random token (128 bits from the OS, hex).
+pub fn generate_token() -> std::io::Result<String> {
+    use std::io::Read;
+    let mut bytes = [0u8; 16];
+    std::fs::File::open("/dev/urandom")?.read_exact(&mut bytes)?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// The most workers a coordinator keeps at once: joins beyond are refused, so a flood of joins
+/// cannot grow its memory (silent workers are dropped after `WORKER_TIMEOUT`).
+pub const MAX_WORKERS: usize = 4096;
 
 /// The default state folder of an output: `OUT.exr.tessera/` beside it.
 pub fn default_state_dir(output: &std::path::Path) -> PathBuf {
@@ -335,15 +360,55 @@ pub async fn run(
     let server = CoordinatorServer::new(service)
         .max_decoding_message_size(max_message)
         .max_encoding_message_size(config.bundle.size() + (1 << 20));
+    let expected = config
+        .token
+        .clone()
+        .map(|t| format!("Bearer {t}").into_bytes());
+    let auth_log = reporter.clone();
+    let server = tonic::service::interceptor::InterceptedService::new(
+        server,
+        move |request: tonic::Request<()>| {
+            let Some(expected) = &expected else {
+                return Ok(request);
+            };
+            let given = request
+                .metadata()
+                .get("authorization")
+                .map(|v| v.as_bytes())
+                .unwrap_or(b"");
+            if constant_time_eq(given, expected) {
+                Ok(request)
+            } else {
+                let address = request
+                    .remote_addr()
+                    .map_or_else(|| "unknown address".to_string(), |a| a.to_string());
+                auth_log.log(&format!(
+                    "rejected a request from {address}: missing or wrong token"
+                ));
+                Err(tonic::Status::unauthenticated(
+                    "missing or wrong token (pass --token or set TESSERA_TOKEN)",
+                ))
+            }
+        },
+    );
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
-    let serving = tokio::spawn(
-        tonic::transport::Server::builder()
-            .add_service(server)
-            .serve_with_incoming_shutdown(incoming, async {
-                let _ = stopped.await;
-            }),
-    );
+    let mut builder = tonic::transport::Server::builder()
+        .concurrency_limit_per_connection(64)
+        .max_concurrent_streams(Some(128))
+        .timeout(Duration::from_secs(60));
+    if let Some((cert, key)) = &config.tls {
+        let identity = tonic::transport::Identity::from_pem(cert, key);
+        builder = builder
+            .tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))
+            .map_err(|e| CoordinatorError::Config(format!("TLS: {e}")))?;
+    }
+    let serving = tokio::spawn(builder.add_service(server).serve_with_incoming_shutdown(
+        incoming,
+        async {
+            let _ = stopped.await;
+        },
+    ));
 
     // Wait for completion, expiring the leases of silent workers and checkpointing as time
     // passes.

@@ -83,7 +83,9 @@ impl Coordinator for CoordinatorService {
         } else {
             r.worker_name.as_str()
         };
-        let worker_id = state.join(name, &address, Instant::now());
+        let worker_id = state
+            .join(name, &address, Instant::now())
+            .map_err(|e| Status::resource_exhausted(e.to_string()))?;
         self.flush_events(&mut state);
         Ok(Response::new(JoinReply {
             protocol_version: PROTOCOL_VERSION,

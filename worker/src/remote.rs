@@ -19,7 +19,8 @@ use tessera_proto::{
 };
 use tokio::sync::{mpsc, watch};
 use tonic::Code;
-use tonic::transport::{Channel, Endpoint};
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 
 use crate::film::Tile;
 use crate::integrator::PathStats;
@@ -49,7 +50,43 @@ pub struct WorkerConfig {
     /// A scene already loaded in this process, by its bundle's content hash (the embedded
     /// `tessera render` shares its scene instead of loading it twice).
     pub preloaded: Option<([u8; 32], Arc<Scene>)>,
+    /// The shared token presented on every call (`authorization: Bearer …`).
+    pub token: Option<String>,
+    /// PEM certificate(s) of the authority that signed the coordinator's TLS certificate; with
+    /// it the connection is TLS (the URL should be `https://`).
+    pub ca: Option<Vec<u8>>,
 }
+
+/// Adds the shared token to every call.
+#[derive(Clone)]
+pub struct TokenInterceptor(Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>);
+
+impl TokenInterceptor {
+    pub fn new(token: Option<&str>) -> Result<TokenInterceptor, String> {
+        token
+            .map(|t| {
+                format!("Bearer {t}")
+                    .parse()
+                    .map_err(|_| "the token must be printable ASCII".to_string())
+            })
+            .transpose()
+            .map(TokenInterceptor)
+    }
+}
+
+impl tonic::service::Interceptor for TokenInterceptor {
+    fn call(
+        &mut self,
+        mut request: tonic::Request<()>,
+    ) -> Result<tonic::Request<()>, tonic::Status> {
+        if let Some(v) = &self.0 {
+            request.metadata_mut().insert("authorization", v.clone());
+        }
+        Ok(request)
+    }
+}
+
+type Client = CoordinatorClient<InterceptedService<Channel, TokenInterceptor>>;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopReason {
@@ -170,16 +207,31 @@ fn settings_from_wire(s: Option<tessera_proto::RenderSettings>) -> Result<Render
     })
 }
 
-async fn connect(url: &str) -> Result<CoordinatorClient<Channel>, String> {
-    let endpoint = Endpoint::from_shared(url.to_string())
+async fn connect(url: &str, token: &TokenInterceptor, ca: Option<&[u8]>) -> Result<Client, String> {
+    let mut endpoint = Endpoint::from_shared(url.to_string())
         .map_err(|e| format!("bad coordinator URL {url:?}: {e}"))?;
+    if let Some(ca) = ca {
+        let host = endpoint
+            .uri()
+            .host()
+            .unwrap_or("localhost")
+            .trim_matches(['[', ']'])
+            .to_string();
+        endpoint = endpoint
+            .tls_config(
+                ClientTlsConfig::new()
+                    .ca_certificate(Certificate::from_pem(ca))
+                    .domain_name(host),
+            )
+            .map_err(|e| format!("TLS set-up for {url}: {e}"))?;
+    }
     let channel = endpoint
         .connect_timeout(Duration::from_secs(3))
         .tcp_nodelay(true)
         .connect()
         .await
         .map_err(|e| format!("cannot reach the coordinator at {url}: {e}"))?;
-    Ok(CoordinatorClient::new(channel)
+    Ok(CoordinatorClient::with_interceptor(channel, token.clone())
         .max_decoding_message_size(MAX_MESSAGE)
         .max_encoding_message_size(MAX_MESSAGE))
 }
@@ -197,6 +249,7 @@ pub async fn run(
             .build()
             .map_err(|e| WorkerError::Fatal(format!("cannot start render threads: {e}")))?,
     );
+    let token = TokenInterceptor::new(config.token.as_deref()).map_err(WorkerError::Fatal)?;
     let mut scenes: HashMap<Vec<u8>, Arc<Scene>> = HashMap::new();
     if let Some((hash, scene)) = &config.preloaded {
         scenes.insert(hash.to_vec(), scene.clone());
@@ -214,7 +267,7 @@ pub async fn run(
             });
         }
         let attempt = async {
-            let mut client = connect(&config.coordinator).await?;
+            let mut client = connect(&config.coordinator, &token, config.ca.as_deref()).await?;
             let joined = client
                 .join(JoinRequest {
                     protocol_version: PROTOCOL_VERSION,
@@ -223,7 +276,7 @@ pub async fn run(
                 })
                 .await
                 .map_err(|s| {
-                    if s.code() == Code::FailedPrecondition {
+                    if matches!(s.code(), Code::FailedPrecondition | Code::Unauthenticated) {
                         format!("refused: {}", s.message())
                     } else {
                         format!("join failed: {}", s.message())
@@ -322,7 +375,7 @@ pub async fn run(
 /// Fetch the bundle, check its content hash, load the scene (BVH included) off the async
 /// threads.
 async fn fetch_scene(
-    client: &mut CoordinatorClient<Channel>,
+    client: &mut Client,
     worker_id: &str,
     hash: &[u8],
 ) -> Result<Arc<Scene>, String> {
@@ -354,7 +407,7 @@ async fn fetch_scene(
 }
 
 struct Session {
-    client: CoordinatorClient<Channel>,
+    client: Client,
     worker_id: String,
     scene: Arc<Scene>,
     /// Built once per session (a light hierarchy is not free).

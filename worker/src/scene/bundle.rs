@@ -7,6 +7,9 @@ use std::path::{Component, Path, PathBuf};
 
 use super::SceneError;
 
+/// The most bytes a bundle may hold (the scene file and every file it references).
+pub const MAX_BUNDLE_BYTES: usize = 1 << 30;
+
 /// The name the embedded default scene goes by (its output is `<name>.exr`).
 pub const DEFAULT_SCENE_NAME: &str = "cornell-box";
 
@@ -87,6 +90,15 @@ impl Bundle {
             }
             bundle.files.insert(obj, bytes);
         }
+        if bundle.size() > MAX_BUNDLE_BYTES {
+            return Err(SceneError::new(
+                &shown,
+                format!(
+                    "the scene's files hold {} bytes, more than the {MAX_BUNDLE_BYTES}-byte limit",
+                    bundle.size()
+                ),
+            ));
+        }
         Ok(bundle)
     }
 
@@ -118,14 +130,35 @@ impl Bundle {
     }
 }
 
+/// Read `rel` under `dir`, refusing a file that a symlink puts outside `dir`.
 fn read(dir: &Path, rel: &str, referenced_by: &str) -> Result<Vec<u8>, SceneError> {
     let path = dir.join(rel);
-    std::fs::read(&path).map_err(|e| {
+    let shown = path.display().to_string();
+    let cannot = |e: std::io::Error| {
         SceneError::new(
-            path.display().to_string(),
+            &shown,
             format!("cannot read (referenced by {referenced_by}): {e}"),
         )
-    })
+    };
+    let real = path.canonicalize().map_err(cannot)?;
+    let root = dir.canonicalize().map_err(cannot)?;
+    if !real.starts_with(&root) {
+        return Err(SceneError::new(
+            &shown,
+            format!(
+                "leaves the scene's folder through a symlink (to {}); referenced by {referenced_by}",
+                real.display()
+            ),
+        ));
+    }
+    let size = std::fs::metadata(&real).map_err(cannot)?.len();
+    if size > MAX_BUNDLE_BYTES as u64 {
+        return Err(SceneError::new(
+            &shown,
+            format!("{size} bytes: larger than the {MAX_BUNDLE_BYTES}-byte limit of a scene"),
+        ));
+    }
+    std::fs::read(&real).map_err(cannot)
 }
 
 /// The `mtllib` names an OBJ file asks for (a line may name several).
@@ -210,6 +243,21 @@ mod tests {
             mtllibs(b"# x\nmtllib a.mtl b.mtl\nv 0 0 0\n"),
             vec!["a.mtl", "b.mtl"]
         );
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_symlink_out_of_the_scene_folder_is_refused() {
+        let root = std::env::temp_dir().join(format!("tessera-symlink-{}", std::process::id()));
+        let scene_dir = root.join("scene");
+        std::fs::create_dir_all(&scene_dir).unwrap();
+        std::fs::write(root.join("secret.obj"), "v 0 0 0\n").unwrap();
+        std::os::unix::fs::symlink(root.join("secret.obj"), scene_dir.join("m.obj")).unwrap();
+        let toml = "[camera]\neye = [0.0, 0.0, -1.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 1.0, 0.0]\nvfov = 40.0\n[film]\nwidth = 2\nheight = 2\n[[mesh]]\nobj = \"m.obj\"\n";
+        std::fs::write(scene_dir.join("scene.toml"), toml).unwrap();
+        let e = Bundle::from_path(&scene_dir.join("scene.toml")).unwrap_err();
+        assert!(e.message.contains("symlink"), "{e}");
+        std::fs::remove_dir_all(&root).unwrap();
     }
 
     #[test]

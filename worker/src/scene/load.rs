@@ -17,6 +17,10 @@ use crate::geometry::Triangle;
 
 /// Reflectance of faces with no material, or of a material with no `Kd`.
 pub const DEFAULT_KD: f32 = 0.5;
+/// The most pixels an image may have (the coordinator keeps 104 bytes of sums a pixel).
+pub const MAX_PIXELS: u64 = 1 << 25;
+/// The most triangles a scene may have.
+pub const MAX_TRIANGLES: usize = 1 << 26;
 
 pub(super) fn load(bundle: &Bundle) -> Result<Scene, SceneError> {
     let file = bundle.scene_file.as_str();
@@ -26,6 +30,18 @@ pub(super) fn load(bundle: &Bundle) -> Result<Scene, SceneError> {
 
     let width = config::film_side(file, "[film].width", scene_file.film.width)?;
     let height = config::film_side(file, "[film].height", scene_file.film.height)?;
+    if width as u64 * height as u64 > MAX_PIXELS {
+        return Err(SceneError::new(
+            file,
+            format!("[film]: {width}x{height} is more than the {MAX_PIXELS}-pixel limit"),
+        ));
+    }
+    if bundle.size() > super::bundle::MAX_BUNDLE_BYTES {
+        return Err(SceneError::new(
+            file,
+            "the scene's files are larger than the 1 GiB limit",
+        ));
+    }
     let camera = camera(file, &scene_file, width, height)?;
     let settings = scene_file.render.settings(file)?;
 
@@ -43,6 +59,12 @@ pub(super) fn load(bundle: &Bundle) -> Result<Scene, SceneError> {
             &mut material_of,
             &mut warnings,
         )?;
+        if triangles.len() > MAX_TRIANGLES {
+            return Err(SceneError::new(
+                &obj,
+                format!("the scene has more than the {MAX_TRIANGLES}-triangle limit"),
+            ));
+        }
     }
     if triangles.is_empty() {
         return Err(SceneError::new(
@@ -207,6 +229,25 @@ fn check_obj_text(file: &str, text: &str) -> Result<(), SceneError> {
     Ok(())
 }
 
+/// Check what `tobj` would panic on or misread in an MTL text: each colour statement (`Ka`,
+/// `Kd`, `Ks`, `Ke`) needs three numbers (tobj 4.0.5 panics on fewer).
+fn check_mtl_text(file: &str, text: &str) -> Result<(), SceneError> {
+    for (i, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        if let Some("Ka" | "Kd" | "Ks" | "Ke") = words.next() {
+            let values: Vec<&str> = words.collect();
+            if values.len() < 3 || values[..3].iter().any(|v| v.parse::<f32>().is_err()) {
+                return Err(SceneError::at(
+                    file,
+                    i + 1,
+                    format!("`{}` needs three numbers (r g b)", line.trim()),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The 1-based line of statement `key` of material `material` in an MTL text, if present.
 fn mtl_line(text: &str, material: &str, key: &str) -> Option<usize> {
     let mut current = None;
@@ -274,30 +315,40 @@ fn load_obj(
         ignore_points: true,
         ignore_lines: true,
     };
-    let loaded = tobj::load_obj_buf(&mut Cursor::new(text.as_bytes()), &options, |p: &Path| {
-        let name = join_relative(obj, &p.to_string_lossy());
-        let resolved = relative_path(obj, "mtllib", &name).and_then(|rel| {
-            let t = text_of(bundle, &rel, obj)?;
-            Ok((rel, t.to_string()))
-        });
-        match resolved {
-            Ok((rel, t)) => {
-                let result = tobj::load_mtl_buf(&mut Cursor::new(t.as_bytes()));
-                if let Err(e) = &result {
-                    *mtl_error.borrow_mut() = Some(SceneError::new(
-                        &rel,
-                        format!("cannot parse the material library: {e}"),
-                    ));
+    // tobj is third-party code fed user input: a panic in it becomes an error, never a crash.
+    let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        tobj::load_obj_buf(&mut Cursor::new(text.as_bytes()), &options, |p: &Path| {
+            let name = join_relative(obj, &p.to_string_lossy());
+            let resolved = relative_path(obj, "mtllib", &name).and_then(|rel| {
+                let t = text_of(bundle, &rel, obj)?;
+                check_mtl_text(&rel, t)?;
+                Ok((rel, t.to_string()))
+            });
+            match resolved {
+                Ok((rel, t)) => {
+                    let result = tobj::load_mtl_buf(&mut Cursor::new(t.as_bytes()));
+                    if let Err(e) = &result {
+                        *mtl_error.borrow_mut() = Some(SceneError::new(
+                            &rel,
+                            format!("cannot parse the material library: {e}"),
+                        ));
+                    }
+                    mtl_files.borrow_mut().push((rel, t));
+                    result
                 }
-                mtl_files.borrow_mut().push((rel, t));
-                result
+                Err(e) => {
+                    *mtl_error.borrow_mut() = Some(e);
+                    Err(tobj::LoadError::OpenFileFailed)
+                }
             }
-            Err(e) => {
-                *mtl_error.borrow_mut() = Some(e);
-                Err(tobj::LoadError::OpenFileFailed)
-            }
-        }
-    });
+        })
+    }))
+    .map_err(|_| {
+        SceneError::new(
+            obj,
+            "the OBJ/MTL reader failed on this file (malformed input)",
+        )
+    })?;
     let (models, obj_materials) =
         loaded.map_err(|e| SceneError::new(obj, format!("cannot load the OBJ: {e}")))?;
     if let Some(e) = mtl_error.into_inner() {
@@ -419,6 +470,13 @@ mod tests {
         let e = check_obj_text("a.obj", "v 0 0 0\nv 1 0 x\n").unwrap_err();
         assert_eq!(e.line, Some(2));
         assert!(check_obj_text("a.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/1 -2 3//4\n").is_ok());
+    }
+
+    #[test]
+    fn short_colour_statements_are_errors_not_panics() {
+        let e = check_mtl_text("m.mtl", "newmtl a\nKd 0\n").unwrap_err();
+        assert_eq!(e.line, Some(2));
+        assert!(check_mtl_text("m.mtl", "newmtl a\nKd 0 0 0\nKe 1 1 1 # ok\n").is_ok());
     }
 
     #[test]

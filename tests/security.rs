@@ -1,0 +1,267 @@
+//! Bad actors at the coordinator's door: tokens, TLS, rogue submissions. Real processes on
+//! 127.0.0.1 (a 0.0.0.0 listener is reached through 127.0.0.1 only), always reaped.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use tessera_proto::coordinator_client::CoordinatorClient;
+use tessera_proto::{JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
+use tonic::Request;
+
+fn with_token<T>(message: T, token: &str) -> Request<T> {
+    let mut r = Request::new(message);
+    r.metadata_mut()
+        .insert("authorization", format!("Bearer {token}").parse().unwrap());
+    r
+}
+
+fn join(name: &str) -> JoinRequest {
+    JoinRequest {
+        protocol_version: PROTOCOL_VERSION,
+        worker_name: name.into(),
+        threads: 1,
+    }
+}
+
+#[test]
+fn rogue_clients_merge_nothing_and_are_logged() {
+    let dir = TempDir::new("rogue");
+    let (c, url) = coordinator(
+        dir.path(),
+        &["--spp", "4", "--batch-spp", "2", "--token", "s3cret"],
+    );
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
+        // No token, a wrong token: unauthenticated.
+        assert_eq!(
+            client.join(join("none")).await.unwrap_err().code(),
+            tonic::Code::Unauthenticated
+        );
+        assert_eq!(
+            client
+                .join(with_token(join("wrong"), "s3cres"))
+                .await
+                .unwrap_err()
+                .code(),
+            tonic::Code::Unauthenticated
+        );
+        assert_eq!(
+            client
+                .join(with_token(join("longer"), "s3cret-and-more"))
+                .await
+                .unwrap_err()
+                .code(),
+            tonic::Code::Unauthenticated
+        );
+        // A valid token but bad submissions.
+        let id = client
+            .join(with_token(join("rogue"), "s3cret"))
+            .await
+            .unwrap()
+            .into_inner()
+            .worker_id;
+        let lease = client
+            .lease(with_token(
+                LeaseRequest {
+                    worker_id: id.clone(),
+                    samples_per_second: 0.0,
+                },
+                "s3cret",
+            ))
+            .await
+            .unwrap()
+            .into_inner();
+        let b = lease.batches[0];
+        let pixels = (b.width * b.height) as usize;
+        let submit = |sums: Vec<u8>, tile: u32, pass: u32, worker: &str| {
+            with_token(
+                SubmitRequest {
+                    worker_id: worker.into(),
+                    tile,
+                    pass,
+                    sums,
+                    stats: None,
+                },
+                "s3cret",
+            )
+        };
+        let codes = [
+            client
+                .submit(submit(vec![0; pixels * 96], b.tile, b.pass + 1, &id))
+                .await
+                .unwrap_err()
+                .code(), // not leased
+            client
+                .submit(submit(vec![0; 7], b.tile, b.pass, &id))
+                .await
+                .unwrap_err()
+                .code(), // wrong size
+            client
+                .submit(submit(vec![0; pixels * 96 + 96], b.tile, b.pass, &id))
+                .await
+                .unwrap_err()
+                .code(), // wrong size
+            client
+                .submit(submit(vec![0xff; pixels * 96], b.tile, b.pass, &id))
+                .await
+                .unwrap_err()
+                .code(), // impossible sums
+            client
+                .submit(submit(vec![0; pixels * 96], b.tile, b.pass, "w999"))
+                .await
+                .unwrap_err()
+                .code(), // unknown worker
+        ];
+        assert_eq!(codes[..4], [tonic::Code::InvalidArgument; 4]);
+        assert_eq!(codes[4], tonic::Code::NotFound);
+    });
+    // A real worker with the token finishes the job.
+    let w = Proc::start(
+        &[
+            "worker",
+            "--coordinator",
+            &url,
+            "--threads",
+            "2",
+            "--token",
+            "s3cret",
+        ],
+        dir.path(),
+    );
+    let (ok, log) = c.wait(Duration::from_secs(120));
+    assert!(ok, "{log}");
+    let _ = w.wait(Duration::from_secs(30));
+    assert_eq!(
+        std::fs::read(dir.path().join("farm.exr")).unwrap(),
+        reference_render(dir.path(), "4"),
+        "a rogue changed the image"
+    );
+}
+
+#[test]
+fn every_rejection_is_logged_with_the_address() {
+    let dir = TempDir::new("rogue-log");
+    let (c, url) = coordinator(dir.path(), &["--spp", "2", "--token", "t0k"]);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
+        let _ = client.join(join("none")).await;
+    });
+    c.wait_for(
+        "rejected a request from 127.0.0.1:",
+        Duration::from_secs(10),
+    );
+}
+
+#[test]
+fn a_non_loopback_listener_generates_a_token_and_refuses_tokenless_workers() {
+    let dir = TempDir::new("gen-token");
+    let c = Proc::start(
+        &[
+            "coordinator",
+            "--listen",
+            "0.0.0.0:0",
+            "--spp",
+            "2",
+            "-o",
+            "farm.exr",
+        ],
+        dir.path(),
+    );
+    let listening = c.wait_for("coordinator listening on ", Duration::from_secs(30));
+    let port = listening
+        .split("listening on ")
+        .nth(1)
+        .unwrap()
+        .split(':')
+        .nth(1)
+        .unwrap()
+        .to_string();
+    let line = c.wait_for(
+        "generated one; start workers with --token ",
+        Duration::from_secs(30),
+    );
+    let token = line
+        .split("--token ")
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .to_string();
+    assert_eq!(token.len(), 32);
+    let url = format!("http://127.0.0.1:{port}");
+    let tokenless = Proc::start(
+        &["worker", "--coordinator", &url, "--threads", "1"],
+        dir.path(),
+    );
+    let (ok, log) = tokenless.wait(Duration::from_secs(30));
+    assert!(
+        !ok && log.contains("token"),
+        "a tokenless worker must be refused: {log}"
+    );
+    let w = Proc::start(
+        &[
+            "worker",
+            "--coordinator",
+            &url,
+            "--threads",
+            "2",
+            "--token",
+            &token,
+        ],
+        dir.path(),
+    );
+    let (ok, log) = c.wait(Duration::from_secs(120));
+    assert!(ok, "{log}");
+    let _ = w.wait(Duration::from_secs(30));
+}
+
+#[test]
+fn tls_workers_render_the_same_bytes() {
+    let dir = TempDir::new("tls");
+    let cert =
+        rcgen::generate_simple_self_signed(vec!["localhost".to_string(), "127.0.0.1".to_string()])
+            .unwrap();
+    std::fs::write(dir.path().join("cert.pem"), cert.cert.pem()).unwrap();
+    std::fs::write(dir.path().join("key.pem"), cert.signing_key.serialize_pem()).unwrap();
+    let (c, url) = coordinator(
+        dir.path(),
+        &[
+            "--spp",
+            "4",
+            "--tls-cert",
+            "cert.pem",
+            "--tls-key",
+            "key.pem",
+            "--token",
+            "tls-token",
+        ],
+    );
+    let https = url.replace("http://", "https://");
+    let w = Proc::start(
+        &[
+            "worker",
+            "--coordinator",
+            &https,
+            "--ca",
+            "cert.pem",
+            "--threads",
+            "2",
+            "--token",
+            "tls-token",
+        ],
+        dir.path(),
+    );
+    let (ok, log) = c.wait(Duration::from_secs(120));
+    assert!(ok, "{log}");
+    let (ok, log) = w.wait(Duration::from_secs(30));
+    assert!(ok, "{log}");
+    assert_eq!(
+        std::fs::read(dir.path().join("farm.exr")).unwrap(),
+        reference_render(dir.path(), "4")
+    );
+}
