@@ -162,44 +162,10 @@ impl Triangle {
                 edge_f64(pt[0], pt[1]),
             );
         }
-        if (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0) {
-            return None;
-        }
-        let det = e0 + e1 + e2;
-        if det == 0.0 {
-            return None;
-        }
-        // Scaled distance, compared with the range without dividing.
-        let z0 = pt[0][2] * ray.sz;
-        let z1 = pt[1][2] * ray.sz;
-        let z2 = pt[2][2] * ray.sz;
-        let t_scaled = e0 * z0 + e1 * z1 + e2 * z2;
-        if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
-            return None;
-        }
-        if det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det) {
-            return None;
-        }
-        let inv_det = 1.0 / det;
-        let t = t_scaled * inv_det;
-        // Make sure t is conservatively greater than zero (pbrt-v4, section 6.8.7).
-        let max_zt = z0.abs().max(z1.abs()).max(z2.abs());
-        let delta_z = gamma(3) * max_zt;
+        let z = [pt[0][2] * ray.sz, pt[1][2] * ray.sz, pt[2][2] * ray.sz];
         let max_xt = pt[0][0].abs().max(pt[1][0].abs()).max(pt[2][0].abs());
         let max_yt = pt[0][1].abs().max(pt[1][1].abs()).max(pt[2][1].abs());
-        let delta_x = gamma(5) * (max_xt + max_zt);
-        let delta_y = gamma(5) * (max_yt + max_zt);
-        let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
-        let max_e = e0.abs().max(e1.abs()).max(e2.abs());
-        let delta_t =
-            3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
-        if t <= delta_t || !(t < t_max) {
-            return None;
-        }
-        Some(TriangleHit {
-            t,
-            b: [e0 * inv_det, e1 * inv_det, e2 * inv_det],
-        })
+        hit_from_edges([e0, e1, e2], z, max_xt, max_yt, t_max)
     }
 
     /// The point with barycentric weights `b` and a conservative bound on the absolute rounding
@@ -268,42 +234,62 @@ impl TriangleSoa {
                 edge_f64(ax.z, by.z, ay.z, bx.z),
             );
         }
-        if e.cmplt(Vec3A::ZERO).any() && e.cmpgt(Vec3A::ZERO).any() {
-            return None;
-        }
-        let det = e.x + e.y + e.z;
-        if det == 0.0 {
-            return None;
-        }
         let zs = z * ray.sz;
-        let t_scaled = e.x * zs.x + e.y * zs.y + e.z * zs.z;
-        if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
-            return None;
-        }
-        if det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det) {
-            return None;
-        }
-        let inv_det = 1.0 / det;
-        let t = t_scaled * inv_det;
-        let max_zt = zs.abs().max_element();
-        let delta_z = gamma(3) * max_zt;
-        let max_xt = px.abs().max_element();
-        let max_yt = py.abs().max_element();
-        let delta_x = gamma(5) * (max_xt + max_zt);
-        let delta_y = gamma(5) * (max_yt + max_zt);
-        let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
-        let max_e = e.abs().max_element();
-        let delta_t =
-            3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
-        if t <= delta_t || !(t < t_max) {
-            return None;
-        }
-        let b = e * inv_det;
-        Some(TriangleHit {
-            t,
-            b: [b.x, b.y, b.z],
-        })
+        hit_from_edges(
+            [e.x, e.y, e.z],
+            [zs.x, zs.y, zs.z],
+            px.abs().max_element(),
+            py.abs().max_element(),
+            t_max,
+        )
     }
+}
+
+/// The end of the watertight test, shared by both layouts: from the edge functions `e`, the
+/// vertices' scaled z in ray space and the largest |x|, |y| of the transformed vertices, the
+/// hit with `0 < t < t_max` — `t` conservatively positive given the rounding error of
+/// everything before it (pbrt-v4, section 6.8.7) — or `None`.
+#[inline]
+fn hit_from_edges(
+    e: [f32; 3],
+    z: [f32; 3],
+    max_xt: f32,
+    max_yt: f32,
+    t_max: f32,
+) -> Option<TriangleHit> {
+    let [e0, e1, e2] = e;
+    if (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0) {
+        return None;
+    }
+    let det = e0 + e1 + e2;
+    if det == 0.0 {
+        return None;
+    }
+    // Scaled distance, compared with the range without dividing.
+    let t_scaled = e0 * z[0] + e1 * z[1] + e2 * z[2];
+    if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
+        return None;
+    }
+    if det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det) {
+        return None;
+    }
+    let inv_det = 1.0 / det;
+    let t = t_scaled * inv_det;
+    let max_zt = z[0].abs().max(z[1].abs()).max(z[2].abs());
+    let delta_z = gamma(3) * max_zt;
+    let delta_x = gamma(5) * (max_xt + max_zt);
+    let delta_y = gamma(5) * (max_yt + max_zt);
+    let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+    let max_e = e0.abs().max(e1.abs()).max(e2.abs());
+    let delta_t =
+        3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
+    if t <= delta_t || !(t < t_max) {
+        return None;
+    }
+    Some(TriangleHit {
+        t,
+        b: [e0 * inv_det, e1 * inv_det, e2 * inv_det],
+    })
 }
 
 /// Move a ray origin `p` (with coordinate error bound `p_error`) off its surface (unit normal

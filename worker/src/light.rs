@@ -194,21 +194,7 @@ mod tests {
     use glam::vec3a;
 
     fn emitter(shape: Triangle, le: f32) -> Emitter {
-        let centroid = shape.centroid();
-        Emitter {
-            triangle: 0,
-            shape,
-            le: Vec3A::splat(le),
-            area: shape.area(),
-            normal: shape.normal().unwrap(),
-            centroid,
-            radius: shape
-                .p
-                .iter()
-                .map(|v| (*v - centroid).length())
-                .fold(0.0, f32::max),
-            power: std::f32::consts::PI * shape.area() * le,
-        }
+        Emitter::new(0, shape, shape.normal().unwrap(), Vec3A::splat(le))
     }
 
     fn lights() -> Vec<Emitter> {

@@ -82,23 +82,12 @@ pub(super) fn load(bundle: &Bundle) -> Result<Scene, SceneError> {
         .enumerate()
         .filter(|(i, _)| materials[material_of[*i] as usize].is_emissive())
         .map(|(i, t)| {
-            let le = materials[material_of[i] as usize].ke;
-            let area = t.area();
-            let centroid = t.centroid();
-            let radius =
-                t.p.iter()
-                    .map(|v| (*v - centroid).length())
-                    .fold(0.0, f32::max);
-            Emitter {
-                triangle: i as u32,
-                shape: *t,
-                le,
-                area,
-                normal: normals[i],
-                centroid,
-                radius,
-                power: std::f32::consts::PI * area * (le.x + le.y + le.z) / 3.0,
-            }
+            Emitter::new(
+                i as u32,
+                *t,
+                normals[i],
+                materials[material_of[i] as usize].ke,
+            )
         })
         .collect();
     if emitters.is_empty() {

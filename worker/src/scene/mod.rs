@@ -75,6 +75,29 @@ pub struct Emitter {
     pub power: f32,
 }
 
+impl Emitter {
+    /// Triangle `triangle` (`shape`, unit normal `normal`) emitting radiance `le`.
+    pub fn new(triangle: u32, shape: Triangle, normal: Vec3A, le: Vec3A) -> Emitter {
+        let area = shape.area();
+        let centroid = shape.centroid();
+        let radius = shape
+            .p
+            .iter()
+            .map(|v| (*v - centroid).length())
+            .fold(0.0, f32::max);
+        Emitter {
+            triangle,
+            shape,
+            le,
+            area,
+            normal,
+            centroid,
+            radius,
+            power: std::f32::consts::PI * area * (le.x + le.y + le.z) / 3.0,
+        }
+    }
+}
+
 pub struct Scene {
     pub name: String,
     pub camera: Camera,
