@@ -31,6 +31,8 @@ use crate::{Bundle, LightSamplerKind, RenderSettings, SamplerKind, Scene};
 
 /// How often a rendering worker tells the coordinator it is alive.
 pub const HEARTBEAT: Duration = Duration::from_secs(1);
+/// Submissions awaiting their acknowledgement at once, at most.
+const MAX_SUBMITS_IN_FLIGHT: usize = 16;
 /// Work kept in hand beyond what is rendering, at the measured throughput.
 const AHEAD: Duration = Duration::from_millis(500);
 const BACKOFF_MIN: Duration = Duration::from_millis(100);
@@ -498,6 +500,8 @@ impl Session {
         };
         let mut finishing = false;
         let mut next_lease = Instant::now();
+        let mut submits: tokio::task::JoinSet<(u32, u32, Result<bool, tonic::Status>)> =
+            tokio::task::JoinSet::new();
         let mut heartbeat = tokio::time::interval(HEARTBEAT);
         heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
@@ -534,14 +538,14 @@ impl Session {
                     self.spawn(b, &tx);
                 }
             }
-            if finishing && in_flight == 0 {
+            if finishing && in_flight == 0 && submits.is_empty() {
                 self.leave("interrupted; finished the batches in hand")
                     .await;
                 return SessionEnd::Interrupted;
             }
             let wait_for_lease = tokio::time::sleep_until(next_lease.into());
             tokio::select! {
-                Some(result) = rx.recv() => {
+                Some(result) = rx.recv(), if submits.len() < MAX_SUBMITS_IN_FLIGHT => {
                     in_flight -= 1;
                     in_flight_samples -= result.samples;
                     let (sums, stats) = match result.sums {
@@ -562,13 +566,21 @@ impl Session {
                         sums,
                         stats: Some(RenderStats { rays: stats.rays, segments: stats.segments, paths: stats.paths, non_finite: stats.non_finite }),
                     };
-                    match self.client.submit(request).await {
-                        Ok(r) if r.get_ref().job_done => return SessionEnd::Done,
-                        Ok(_) => {}
-                        Err(s) if s.code() == Code::InvalidArgument => {
-                            (self.log)(&format!("the coordinator rejected tile {} pass {}: {}", result.batch.tile, result.batch.pass, s.message()));
+                    // Submit without waiting: the coordinator acknowledges only once the batch is
+                    // durable, and rendering and leasing must not wait for its disk.
+                    let mut client = self.client.clone();
+                    let (tile, pass) = (result.batch.tile, result.batch.pass);
+                    submits.spawn(async move { (tile, pass, client.submit(request).await.map(|r| r.get_ref().job_done)) });
+                }
+                Some(joined) = submits.join_next(), if !submits.is_empty() => {
+                    match joined {
+                        Ok((_, _, Ok(true))) => return SessionEnd::Done,
+                        Ok((_, _, Ok(false))) => {}
+                        Ok((tile, pass, Err(s))) if s.code() == Code::InvalidArgument => {
+                            (self.log)(&format!("the coordinator rejected tile {tile} pass {pass}: {}", s.message()));
                         }
-                        Err(s) => return SessionEnd::Lost(s.message().to_string()),
+                        Ok((_, _, Err(s))) => return SessionEnd::Lost(s.message().to_string()),
+                        Err(e) => return SessionEnd::Lost(format!("a submission task failed: {e}")),
                     }
                 }
                 _ = heartbeat.tick() => {
