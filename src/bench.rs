@@ -32,8 +32,9 @@ pub struct BenchArgs {
     #[arg(long)]
     bvh_presets: bool,
     /// Only the farm's overhead: Msamples/s of the plain in-process renderer, of `tessera
-    /// render` (embedded coordinator and worker), and of a coordinator with two local worker
-    /// processes of one thread each, at the default tile and batch size.
+    /// render` (embedded coordinator and worker) with and without its journal, and of a
+    /// coordinator with two local worker processes of one thread each, at the default tile and
+    /// batch size.
     #[arg(long)]
     farm: bool,
 }
@@ -197,24 +198,40 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
         checkpoint_secs: 0,
         no_journal: false,
     };
-    let embedded = crate::farm::render_embedded(
-        bundle,
-        scene.clone(),
-        settings,
-        &plan,
-        &state,
-        dir.join("embedded.exr"),
-        threads,
-        false,
-    )?;
-    let rate = samples / embedded.seconds / 1e6;
-    println!(
-        "{:<36} {:>8.2} s {:>8.3} Msamples/s ({:+.1} %)",
-        "tessera render (embedded farm)",
-        embedded.seconds,
-        rate,
-        (rate / plain_rate - 1.0) * 100.0
-    );
+    // The embedded farm with and without its journal: the journal's cost, in the same run.
+    let unjournaled = crate::farm::StateArgs {
+        state: None,
+        fresh: false,
+        no_journal: true,
+        ..state.clone()
+    };
+    for (label, state, out) in [
+        ("tessera render (embedded farm)", &state, "embedded.exr"),
+        (
+            "tessera render --no-journal",
+            &unjournaled,
+            "unjournaled.exr",
+        ),
+    ] {
+        let summary = crate::farm::render_embedded(
+            bundle.clone(),
+            scene.clone(),
+            settings,
+            &plan,
+            state,
+            dir.join(out),
+            threads,
+            false,
+        )?;
+        let rate = samples / summary.seconds / 1e6;
+        println!(
+            "{:<36} {:>8.2} s {:>8.3} Msamples/s ({:+.1} %)",
+            label,
+            summary.seconds,
+            rate,
+            (rate / plain_rate - 1.0) * 100.0
+        );
+    }
 
     // A coordinator process and two worker processes on loopback.
     let exe = std::env::current_exe()?;
@@ -304,8 +321,10 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
         rate,
         (rate / plain_rate - 1.0) * 100.0
     );
-    let same = std::fs::read(dir.join("farm.exr"))? == std::fs::read(dir.join("embedded.exr"))?;
-    println!("farm and embedded EXRs byte-identical: {same}");
+    let farm = std::fs::read(dir.join("farm.exr"))?;
+    let same = farm == std::fs::read(dir.join("embedded.exr"))?
+        && farm == std::fs::read(dir.join("unjournaled.exr"))?;
+    println!("farm and embedded EXRs (with and without journal) byte-identical: {same}");
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }

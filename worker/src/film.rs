@@ -14,15 +14,30 @@ pub const SUM_FRAC_BITS: i32 = 64;
 /// Fractional bits of the sums of squares (radiance² down to 2⁻⁴⁸ ≈ 3.6e-15, sums up to 2⁸⁰ ≈ 1.2e24).
 pub const SQ_FRAC_BITS: i32 = 48;
 
+/// 2⁶⁴ as f64.
+const TWO_64: f64 = 18_446_744_073_709_551_616.0;
+
 #[inline]
 fn to_fixed(x: f64, frac_bits: i32) -> u128 {
-    // `as` saturates and maps NaN to 0; inputs are finite and ≥ 0.
-    (x * 2f64.powi(frac_bits)) as u128
+    // `as` truncates, saturates and maps NaN to 0; inputs are finite and ≥ 0. Below 2⁶⁴ the
+    // hardware's u64 conversion gives the same bits as the (software) u128 one, much faster.
+    let v = x * 2f64.powi(frac_bits);
+    if v < TWO_64 {
+        v as u64 as u128
+    } else {
+        v as u128
+    }
 }
 
 #[inline]
 fn from_fixed(v: u128, frac_bits: i32) -> f64 {
-    v as f64 * 2f64.powi(-frac_bits)
+    // Below 2⁶⁴ the u64 conversion rounds to the same f64 as the u128 one.
+    let f = if v >> 64 == 0 {
+        v as u64 as f64
+    } else {
+        v as f64
+    };
+    f * 2f64.powi(-frac_bits)
 }
 
 /// The sums of one pixel's samples: Σ L, Σ L² (per channel) and the number of samples.
@@ -194,6 +209,34 @@ mod tests {
         }
         let exact: f64 = samples.iter().map(|s| s.y as f64).sum::<f64>() / 1000.0;
         assert!((all.mean()[1] - exact).abs() < 1e-9 * exact);
+    }
+
+    #[test]
+    fn fast_conversions_equal_the_plain_ones() {
+        for x in [
+            0.0f64,
+            1e-30,
+            3.7e-12,
+            0.5,
+            1.0 - 1e-16,
+            1.0,
+            255.9,
+            65_535.0,
+            1e6,
+            3.3e12,
+            1e20,
+            1e30,
+        ] {
+            for bits in [SUM_FRAC_BITS, SQ_FRAC_BITS] {
+                let plain = (x * 2f64.powi(bits)) as u128;
+                assert_eq!(to_fixed(x, bits), plain, "to_fixed({x}, {bits})");
+                assert_eq!(
+                    from_fixed(plain, bits),
+                    plain as f64 * 2f64.powi(-bits),
+                    "from_fixed of {plain}"
+                );
+            }
+        }
     }
 
     #[test]
