@@ -42,16 +42,6 @@ pub trait Reporter: Send + Sync {
     fn progress(&self, samples_done: u64, total: u64, workers: usize);
 }
 
-/// A reporter that prints log lines to stderr and ignores progress.
-pub struct StderrReporter;
-
-impl Reporter for StderrReporter {
-    fn log(&self, line: &str) {
-        eprintln!("{line}");
-    }
-    fn progress(&self, _: u64, _: u64, _: usize) {}
-}
-
 /// One job: what to render and where the image goes.
 #[derive(Clone, Debug)]
 pub struct JobConfig {
