@@ -102,6 +102,8 @@ pub struct JobState {
     stats: PathStats,
     /// Log lines for the caller to print (joins, losses, expiries, rejections).
     events: Vec<String>,
+    /// Samples of the whole job (every pixel × spp), fixed by the plan.
+    total_samples: u64,
 }
 
 impl JobState {
@@ -118,6 +120,12 @@ impl JobState {
             done[i / 64] |= 1 << (i % 64);
             counters.merged += 1;
         }
+        let plan_total = plan
+            .tiles
+            .iter()
+            .map(|t| t.pixel_count() as u64)
+            .sum::<u64>()
+            * plan.spp as u64;
         JobState {
             plan,
             film,
@@ -131,6 +139,7 @@ impl JobState {
             counters,
             stats: PathStats::default(),
             events: Vec::new(),
+            total_samples: plan_total,
         }
     }
 
@@ -205,12 +214,7 @@ impl JobState {
     }
 
     pub fn total_samples(&self) -> u64 {
-        self.plan
-            .tiles
-            .iter()
-            .map(|t| t.pixel_count() as u64)
-            .sum::<u64>()
-            * self.plan.spp as u64
+        self.total_samples
     }
 
     pub fn worker_count(&self) -> usize {
