@@ -90,8 +90,10 @@ pub struct JobState {
     fresh: usize,
     /// Batches whose leases ended unfinished: handed out before fresh ones, in order.
     requeued: VecDeque<BatchId>,
-    /// Outstanding batch → (workers holding it, when it was first leased).
-    outstanding: HashMap<BatchId, (Vec<String>, Instant)>,
+    /// Outstanding batch → (workers holding it, its place in hand-out order when first leased).
+    outstanding: HashMap<BatchId, (Vec<String>, u64)>,
+    /// How many batches were ever handed out: the next batch's place in hand-out order.
+    handed_out: u64,
     /// Batch → every worker that ever held it and has not yet delivered it.
     ever_held: HashMap<BatchId, Vec<String>>,
     /// One bit per batch (dense index): merged.
@@ -132,6 +134,7 @@ impl JobState {
             fresh: 0,
             requeued: VecDeque::new(),
             outstanding: HashMap::new(),
+            handed_out: 0,
             ever_held: HashMap::new(),
             merged: done,
             workers: HashMap::new(),
@@ -311,10 +314,12 @@ impl JobState {
             self.counters.backups_issued += batches.len() as u64;
         }
         for b in &batches {
+            let order = self.handed_out;
             let entry = self
                 .outstanding
                 .entry(*b)
-                .or_insert_with(|| (Vec::new(), now));
+                .or_insert_with(|| (Vec::new(), order));
+            self.handed_out += 1;
             entry.0.push(worker.to_string());
             let held = self.ever_held.entry(*b).or_default();
             if !held.iter().any(|h| h == worker) {
@@ -329,18 +334,23 @@ impl JobState {
         })
     }
 
-    /// Up to `n` outstanding batches `worker` does not hold, longest outstanding first, held by
-    /// fewer than [`MAX_HOLDERS`] workers: duplicates for an idle worker at the end of the job.
+    /// Up to `n` outstanding batches `worker` does not hold, held by fewer than
+    /// [`MAX_HOLDERS`] workers: duplicates for an idle worker at the end of the job.
+    ///
+    /// The most recently handed out come first. A worker renders its batches in the order it
+    /// got them, so those are the ones its holder will reach last: the holder works forward
+    /// through its list, the backup backward, and they meet in the middle with almost no batch
+    /// rendered twice. A stuck holder's batches are all backed up in turn all the same.
     fn backups_for(&self, worker: &str, n: usize) -> Vec<BatchId> {
-        let mut candidates: Vec<(Instant, BatchId)> = self
+        let mut candidates: Vec<(u64, BatchId)> = self
             .outstanding
             .iter()
             .filter(|(_, (holders, _))| {
                 holders.len() < MAX_HOLDERS && !holders.iter().any(|h| h == worker)
             })
-            .map(|(b, (_, since))| (*since, *b))
+            .map(|(b, (_, order))| (*order, *b))
             .collect();
-        candidates.sort();
+        candidates.sort_unstable_by(|a, b| b.cmp(a));
         candidates.into_iter().take(n).map(|(_, b)| b).collect()
     }
 
@@ -596,6 +606,31 @@ mod tests {
         );
         assert!(s.is_complete());
         assert!(s.lease(&slow, 0.0, t).unwrap().job_done);
+    }
+
+    #[test]
+    fn backups_start_from_the_batches_their_holder_reaches_last() {
+        // 16 tiles of 1 pass; the slow worker takes them all in one lease.
+        let mut s = JobState::new(
+            Plan::new(16, 16, 4, 2, 2),
+            Film::new(16, 16),
+            &HashSet::new(),
+        );
+        let t = Instant::now();
+        let slow = s.join("slow", "x", t).unwrap();
+        let fast = s.join("fast", "y", t).unwrap();
+        let held = s.lease(&slow, 1e9, t).unwrap().batches;
+        assert_eq!(held.len(), 16);
+        let first = s.lease(&fast, 0.0, t).unwrap().batches;
+        assert_eq!(first, vec![held[15], held[14]]);
+        let next = s.lease(&fast, 0.0, t).unwrap().batches;
+        assert_eq!(next, vec![held[13], held[12]]);
+        // A batch the fast worker delivers leaves the pool of candidates for good.
+        let bytes = sums(&s, held[15], 1.0);
+        s.submit(&fast, held[15], &bytes, PathStats::default(), t)
+            .unwrap();
+        let later = s.lease(&fast, 0.0, t).unwrap().batches;
+        assert_eq!(later, vec![held[11], held[10]]);
     }
 
     #[test]
