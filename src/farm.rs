@@ -193,8 +193,7 @@ pub struct WorkerArgs {
 
 pub fn runtime() -> Result<tokio::runtime::Runtime> {
     // Two async threads are plenty: rendering runs on rayon, never on these.
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("cannot start the async runtime")
