@@ -336,7 +336,7 @@ pub async fn run(
         batch_spp: config.batch_spp,
     };
     let max_message =
-        (config.tile_size as usize).pow(2) * tessera_proto::SUM_BYTES_PER_PIXEL + (1 << 20);
+        (config.tile_size as usize).pow(2) * tessera_proto::MAX_SUM_BYTES_PER_PIXEL + (1 << 20);
     let service = service::CoordinatorService {
         state: state.clone(),
         bundle: Arc::new(config.bundle.clone()),

@@ -4,7 +4,8 @@
 tonic::include_proto!("tessera.v1");
 
 /// The protocol version this build speaks. Bump it on any incompatible change of render.proto.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
-/// Bytes a pixel's sums take in `SubmitRequest.sums`: 3 sums and 3 sums of squares, u128 each.
-pub const SUM_BYTES_PER_PIXEL: usize = 96;
+/// The most bytes a pixel's sums can take in `SubmitRequest.sums`: 3 sums and 3 sums of
+/// squares, each a header byte and at most 16 value bytes (see render.proto).
+pub const MAX_SUM_BYTES_PER_PIXEL: usize = 6 * 17;

@@ -1,18 +1,76 @@
-//! The byte encoding of a batch's sums on the wire (`SubmitRequest.sums` in render.proto): for
-//! every pixel, row-major, the three sums then the three sums of squares, each a little-endian
-//! u128 — 96 bytes a pixel. The sample count is not sent: every pixel of a batch has the
-//! batch's sample count. Pure bytes: no protobuf here.
+//! The byte encoding of a batch's sums on the wire (`SubmitRequest.sums` in render.proto) and
+//! in the journal: for every pixel, row-major, the three sums then the three sums of squares.
+//! The sample count is not sent: every pixel of a batch has the batch's sample count.
+//!
+//! Each value is a u128 fixed-point number, but few of its 16 bytes carry information: a sum of
+//! f32 samples has zero bytes above its magnitude and, converted exactly, zero bytes below its
+//! smallest sample's precision. So a value is sent as one byte `(low << 4) | high`, the indices
+//! of its lowest and highest non-zero little-endian bytes, followed by bytes `low..=high`; zero
+//! is the single byte [`ZERO`] (`low > high`). A Cornell box batch takes about half of the
+//! 96 bytes a pixel of the plain u128s, and every byte kept is one less to send, hash, write
+//! and copy. Pure bytes: no protobuf here.
 
 use crate::film::PixelSum;
 
-pub const BYTES_PER_PIXEL: usize = 96;
+/// The most bytes a pixel can take: six values of one header byte and 16 value bytes.
+pub const MAX_BYTES_PER_PIXEL: usize = 6 * 17;
+/// The header byte of a zero value.
+const ZERO: u8 = 0x10;
+
+/// Append one value's bytes.
+#[inline]
+fn put(v: u128, out: &mut Vec<u8>) {
+    if v == 0 {
+        out.push(ZERO);
+        return;
+    }
+    let low = (v.trailing_zeros() / 8) as usize;
+    let high = ((127 - v.leading_zeros()) / 8) as usize;
+    out.push(((low << 4) | high) as u8);
+    out.extend_from_slice(&v.to_le_bytes()[low..=high]);
+}
+
+/// Read one value at `*at`, moving `*at` past it; `None` if the bytes end early or the header
+/// is impossible.
+#[inline]
+fn take(bytes: &[u8], at: &mut usize) -> Option<u128> {
+    // With 16 bytes to spare after the header, one unaligned load and a mask read any value.
+    if let Some(window) = bytes.get(*at..*at + 17) {
+        let header = window[0];
+        let (low, high) = ((header >> 4) as u32, (header & 15) as u32);
+        if low > high {
+            *at += 1;
+            return (header == ZERO).then_some(0);
+        }
+        let len = high - low + 1;
+        let loaded = u128::from_le_bytes(window[1..].try_into().expect("16 bytes"));
+        let kept = if len == 16 {
+            loaded
+        } else {
+            loaded & ((1u128 << (8 * len)) - 1)
+        };
+        *at += 1 + len as usize;
+        return Some(kept << (8 * low));
+    }
+    let header = *bytes.get(*at)?;
+    let (low, high) = ((header >> 4) as usize, (header & 15) as usize);
+    *at += 1;
+    if low > high {
+        return (header == ZERO).then_some(0);
+    }
+    let value = bytes.get(*at..*at + high - low + 1)?;
+    *at += value.len();
+    let mut le = [0u8; 16];
+    le[low..=high].copy_from_slice(value);
+    Some(u128::from_le_bytes(le))
+}
 
 /// Encode sums (all with the same count) for the wire.
 pub fn encode_sums(sums: &[PixelSum]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(sums.len() * BYTES_PER_PIXEL);
+    let mut out = Vec::with_capacity(sums.len() * MAX_BYTES_PER_PIXEL / 2);
     for p in sums {
         for v in p.sum.iter().chain(&p.sum_sq) {
-            out.extend_from_slice(&v.to_le_bytes());
+            put(*v, &mut out);
         }
     }
     out
@@ -21,45 +79,73 @@ pub fn encode_sums(sums: &[PixelSum]) -> Vec<u8> {
 /// Why a batch's bytes were refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum SumsError {
-    #[error("sums hold {got} bytes; a tile of {pixels} pixels needs {expected}")]
-    WrongSize {
-        got: usize,
+    #[error("sums end or break at byte {at} of {len}, in pixel {pixel} of {pixels}")]
+    Malformed {
+        at: usize,
+        len: usize,
+        pixel: usize,
         pixels: usize,
-        expected: usize,
     },
+    #[error("sums hold {extra} bytes more than the {pixels} pixels of the tile")]
+    TrailingBytes { extra: usize, pixels: usize },
     #[error("pixel {pixel}: its sums are impossible for {count} samples (Σx² < (Σx)²/n)")]
     Inconsistent { pixel: usize, count: u64 },
 }
 
-/// Decode `pixels` pixels' sums of `count` samples each, checking the size and that every pixel
-/// is consistent (Cauchy–Schwarz: `(Σx)² ≤ n Σx²`, with room for the fixed-point rounding).
-pub fn decode_sums(bytes: &[u8], pixels: usize, count: u64) -> Result<Vec<PixelSum>, SumsError> {
-    let expected = pixels * BYTES_PER_PIXEL;
-    if bytes.len() != expected {
-        return Err(SumsError::WrongSize {
-            got: bytes.len(),
-            pixels,
-            expected,
-        });
+/// `v` as f64 to within a few ulps, from two hardware conversions (the exact u128 one is a
+/// slow software routine). Good enough for a plausibility check, never for an image.
+#[inline]
+fn approx_f64(v: u128) -> f64 {
+    const TWO_64: f64 = 18_446_744_073_709_551_616.0;
+    (v >> 64) as u64 as f64 * TWO_64 + v as u64 as f64
+}
+
+/// Cauchy–Schwarz, `(Σx)² ≤ n Σx²` per channel, with room for the fixed-point rounding: each
+/// sample's square is truncated by at most 2⁻⁴⁸; allow that, and 1e-9 relative.
+#[inline]
+fn consistent(p: &PixelSum) -> bool {
+    if p.count == 0 {
+        return true;
     }
+    let n = p.count as f64;
+    (0..3).all(|c| {
+        let m = approx_f64(p.sum[c]) * 2f64.powi(-crate::film::SUM_FRAC_BITS) / n;
+        let sq = approx_f64(p.sum_sq[c]) * 2f64.powi(-crate::film::SQ_FRAC_BITS);
+        sq >= n * m * m * (1.0 - 1e-9) - n * 2f64.powi(-48)
+    })
+}
+
+/// Decode `pixels` pixels' sums of `count` samples each, checking that the bytes hold exactly
+/// that many pixels and that every pixel is consistent (Cauchy–Schwarz: `(Σx)² ≤ n Σx²`, with
+/// room for the fixed-point rounding).
+pub fn decode_sums(bytes: &[u8], pixels: usize, count: u64) -> Result<Vec<PixelSum>, SumsError> {
     let mut out = Vec::with_capacity(pixels);
-    for (i, chunk) in bytes.chunks_exact(BYTES_PER_PIXEL).enumerate() {
-        let word = |k: usize| u128::from_le_bytes(chunk[k * 16..(k + 1) * 16].try_into().unwrap());
+    let mut at = 0;
+    for i in 0..pixels {
+        let mut v = [0u128; 6];
+        for slot in &mut v {
+            *slot = take(bytes, &mut at).ok_or(SumsError::Malformed {
+                at,
+                len: bytes.len(),
+                pixel: i,
+                pixels,
+            })?;
+        }
         let p = PixelSum {
-            sum: [word(0), word(1), word(2)],
-            sum_sq: [word(3), word(4), word(5)],
+            sum: [v[0], v[1], v[2]],
+            sum_sq: [v[3], v[4], v[5]],
             count,
         };
-        let mean = p.mean();
-        for (c, m) in mean.iter().enumerate() {
-            let sq = p.sum_sq[c] as f64 * 2f64.powi(-crate::film::SQ_FRAC_BITS);
-            // Each sample's square is truncated by at most 2^-48: allow that, and 1e-9 relative.
-            let floor = count as f64 * m * m * (1.0 - 1e-9) - count as f64 * 2f64.powi(-48);
-            if sq < floor {
-                return Err(SumsError::Inconsistent { pixel: i, count });
-            }
+        if !consistent(&p) {
+            return Err(SumsError::Inconsistent { pixel: i, count });
         }
         out.push(p);
+    }
+    if at != bytes.len() {
+        return Err(SumsError::TrailingBytes {
+            extra: bytes.len() - at,
+            pixels,
+        });
     }
     Ok(out)
 }
@@ -80,15 +166,97 @@ mod tests {
         let bytes = encode_sums(&sums);
         assert_eq!(decode_sums(&bytes, 5, 7).unwrap(), sums);
         assert!(matches!(
-            decode_sums(&bytes[1..], 5, 7),
-            Err(SumsError::WrongSize { .. })
+            decode_sums(&bytes[..bytes.len() - 1], 5, 7),
+            Err(SumsError::Malformed { pixel: 4, .. })
+        ));
+        let mut longer = bytes.clone();
+        longer.push(ZERO);
+        assert!(matches!(
+            decode_sums(&longer, 5, 7),
+            Err(SumsError::TrailingBytes { extra: 1, .. })
+        ));
+        // An impossible header (low > high, not the zero byte).
+        assert!(matches!(
+            decode_sums(&[0x21], 1, 7),
+            Err(SumsError::Malformed { pixel: 0, .. })
         ));
         // A forged pixel: a large sum with a zero sum of squares.
-        let mut forged = bytes.clone();
-        forged[4 * 16..5 * 16].fill(0);
+        let mut forged = sums.clone();
+        forged[1].sum_sq[0] = 0;
         assert!(matches!(
-            decode_sums(&forged, 5, 7),
-            Err(SumsError::Inconsistent { pixel: 0, .. })
+            decode_sums(&encode_sums(&forged), 5, 7),
+            Err(SumsError::Inconsistent { pixel: 1, .. })
         ));
+    }
+
+    #[test]
+    fn every_value_round_trips_in_its_significant_bytes() {
+        let values = [
+            0u128,
+            1,
+            255,
+            256,
+            1 << 64,
+            (1 << 64) | 1,
+            u128::MAX,
+            u128::MAX << 120,
+            0xdead_beef << 37,
+        ];
+        for v in values {
+            let mut bytes = Vec::new();
+            put(v, &mut bytes);
+            let expected = if v == 0 {
+                1
+            } else {
+                1 + (128 - v.leading_zeros() as usize).div_ceil(8) - v.trailing_zeros() as usize / 8
+            };
+            assert_eq!(bytes.len(), expected, "{v:#x}");
+            let mut at = 0;
+            assert_eq!(take(&bytes, &mut at), Some(v));
+            assert_eq!(at, bytes.len());
+        }
+        // Non-canonical but well-formed bytes decode to the value they spell.
+        let mut at = 0;
+        assert_eq!(take(&[0x01, 5, 0], &mut at), Some(5));
+    }
+
+    #[test]
+    fn values_of_every_width_and_position_round_trip_in_a_stream() {
+        // Every (lowest byte, highest byte) pair, so both the unaligned-load path and the
+        // byte-by-byte path near the end see every shape.
+        let mut sums = Vec::new();
+        let mut values = Vec::new();
+        for low in 0..16u32 {
+            for high in low..16u32 {
+                let v = (u128::MAX >> (8 * (15 - high))) & (u128::MAX << (8 * low));
+                values.push(v ^ (0x5a5a << (8 * low)) | (1 << (8 * low)) | (1 << (8 * high + 7)));
+            }
+        }
+        values.push(0);
+        for chunk in values.chunks(6) {
+            let mut v = [0u128; 6];
+            v[..chunk.len()].copy_from_slice(chunk);
+            sums.push(PixelSum {
+                sum: [v[0], v[1], v[2]],
+                sum_sq: [v[3], v[4], v[5]],
+                count: 0,
+            });
+        }
+        let bytes = encode_sums(&sums);
+        assert_eq!(decode_sums(&bytes, sums.len(), 0).unwrap(), sums);
+    }
+
+    #[test]
+    fn a_rendered_batch_takes_about_half_the_plain_bytes() {
+        // Radiance of a few magnitudes, as the Cornell box's pixels have.
+        let mut sums = vec![PixelSum::default(); 256];
+        for (i, p) in sums.iter_mut().enumerate() {
+            for k in 0..16 {
+                let x = 0.01 + ((i * 16 + k) as f32 * 0.618).fract();
+                p.add_sample(Vec3A::new(x, 0.5 * x, 0.25 * x));
+            }
+        }
+        let per_pixel = encode_sums(&sums).len() as f64 / sums.len() as f64;
+        assert!(per_pixel < 60.0, "{per_pixel} bytes a pixel");
     }
 }
