@@ -14,8 +14,9 @@
 //!   range and the whole film's sums; written when the journal is compacted, as a new file that
 //!   atomically replaces the old one).
 //!
-//! Each record is framed as `magic "TSJ1" | kind u8 | length u64 | SHA-256(kind, length)[..4] |
-//! payload | SHA-256(kind, length, payload)[..8]`. On open, a damaged or incomplete *final* record (a write torn by a
+//! Each record is framed as `magic "TSJ2" | kind u8 | length u64 | CRC-32(kind, length, "frame")
+//! | payload | CRC-32(kind, length, payload)`, and the sums inside are the wire's trimmed
+//! encoding (about half of plain u128s). On open, a damaged or incomplete *final* record (a write torn by a
 //! crash) is discarded with a warning and the file truncated to the last consistent record; a
 //! damaged record anywhere else is an error that names its offset: never a silently wrong image.
 
@@ -23,18 +24,22 @@ use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
 
-use sha2::{Digest, Sha256};
 use tessera_worker::film::{Film, PixelSum};
-use tessera_worker::wire::{BYTES_PER_PIXEL, decode_sums, encode_sums};
+use tessera_worker::wire::{decode_sums, encode_sums};
 
 use crate::plan::BatchId;
 
-const MAGIC: &[u8; 4] = b"TSJ1";
+const MAGIC: &[u8; 4] = b"TSJ2";
+/// The magic of format 1 (plain 96-byte sums), which this build no longer reads.
+const MAGIC_V1: &[u8; 4] = b"TSJ1";
 /// Magic, kind, length, and a check of the kind and length (so a damaged length is told from
 /// a write cut short).
 const FRAME: usize = 4 + 1 + 8 + 4;
-const CHECK: usize = 8;
+const CHECK: usize = 4;
 const KIND_HEADER: u8 = b'H';
 const KIND_BATCH: u8 = b'B';
 const KIND_SNAPSHOT: u8 = b'S';
@@ -125,39 +130,58 @@ pub enum JournalError {
     },
 }
 
+/// CRC-32 of the record's kind, length and payload: a check against torn writes and flipped
+/// bits (the journal is the user's own file, not a boundary against an attacker), and much
+/// cheaper than a cryptographic hash over every merged batch.
 fn checksum(kind: u8, payload: &[u8]) -> [u8; CHECK] {
-    let mut h = Sha256::new();
-    h.update([kind]);
-    h.update((payload.len() as u64).to_le_bytes());
+    let mut h = crc32fast::Hasher::new();
+    h.update(&[kind]);
+    h.update(&(payload.len() as u64).to_le_bytes());
     h.update(payload);
-    let d = h.finalize();
-    d[..CHECK].try_into().expect("8 bytes")
+    h.finalize().to_le_bytes()
 }
 
+/// CRC-32 of the frame's kind and length, so a damaged length is caught before it is used.
 fn frame_check(kind: u8, len: u64) -> [u8; 4] {
-    let d = Sha256::new()
-        .chain_update([kind])
-        .chain_update(len.to_le_bytes())
-        .finalize();
-    d[..4].try_into().expect("4 bytes")
+    let mut h = crc32fast::Hasher::new();
+    h.update(&[kind]);
+    h.update(&len.to_le_bytes());
+    // Distinct from `checksum` of an empty payload.
+    h.update(b"frame");
+    h.finalize().to_le_bytes()
 }
 
 fn frame(kind: u8, payload: &[u8], out: &mut Vec<u8>) {
-    out.extend_from_slice(MAGIC);
-    out.push(kind);
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&frame_check(kind, payload.len() as u64));
-    out.extend_from_slice(payload);
-    out.extend_from_slice(&checksum(kind, payload));
+    frame_parts(kind, &[payload], out);
 }
 
-fn batch_payload(c: &Coverage, sums: &[u8]) -> Vec<u8> {
-    let mut p = Vec::with_capacity(16 + sums.len());
-    for v in [c.batch.tile, c.batch.pass, c.begin, c.end] {
-        p.extend_from_slice(&v.to_le_bytes());
+/// Frame a record whose payload is the concatenation of `parts`, without joining them first.
+fn frame_parts(kind: u8, parts: &[&[u8]], out: &mut Vec<u8>) {
+    let len = parts.iter().map(|p| p.len() as u64).sum::<u64>();
+    out.extend_from_slice(MAGIC);
+    out.push(kind);
+    out.extend_from_slice(&len.to_le_bytes());
+    out.extend_from_slice(&frame_check(kind, len));
+    let mut h = crc32fast::Hasher::new();
+    h.update(&[kind]);
+    h.update(&len.to_le_bytes());
+    for p in parts {
+        out.extend_from_slice(p);
+        h.update(p);
     }
-    p.extend_from_slice(sums);
-    p
+    out.extend_from_slice(&h.finalize().to_le_bytes());
+}
+
+/// A batch record's payload: `tile, pass, begin, end` (u32 each) then the sums.
+fn batch_frame(c: &Coverage, sums: &[u8], out: &mut Vec<u8>) {
+    let mut head = [0u8; 16];
+    for (i, v) in [c.batch.tile, c.batch.pass, c.begin, c.end]
+        .iter()
+        .enumerate()
+    {
+        head[i * 4..i * 4 + 4].copy_from_slice(&v.to_le_bytes());
+    }
+    frame_parts(KIND_BATCH, &[&head, sums], out);
 }
 
 fn snapshot_payload(film: &Film, covered: &[Coverage]) -> Vec<u8> {
@@ -168,10 +192,10 @@ fn snapshot_payload(film: &Film, covered: &[Coverage]) -> Vec<u8> {
             p.extend_from_slice(&v.to_le_bytes());
         }
     }
-    p.extend_from_slice(&encode_sums(&film.pixels));
     for px in &film.pixels {
         p.extend_from_slice(&px.count.to_le_bytes());
     }
+    p.extend_from_slice(&encode_sums(&film.pixels));
     p
 }
 
@@ -278,6 +302,11 @@ impl Journal {
                 warning = Some(torn("incomplete frame"));
                 break;
             }
+            if offset == 0 && &rest[..4] == MAGIC_V1 {
+                return Err(corrupt(
+                    "written by an older tessera (journal format 1; this build reads format 2); --fresh starts over".into(),
+                ));
+            }
             if &rest[..4] != MAGIC {
                 return Err(corrupt(format!(
                     "byte {offset}: not a record (bad magic); the file is damaged; --fresh starts over"
@@ -381,8 +410,10 @@ impl Journal {
                             .expect("8"),
                     );
                     let pixels = film.pixels.len();
-                    let expected = 8 + n as usize * 16 + pixels * (BYTES_PER_PIXEL + 8);
-                    if payload.len() != expected {
+                    let fixed = (n as usize)
+                        .checked_mul(16)
+                        .and_then(|c| c.checked_add(8 + pixels * 8));
+                    if fixed.is_none_or(|f| payload.len() < f) {
                         return Err(corrupt(format!("byte {at}: snapshot of the wrong size")));
                     }
                     covered.clear();
@@ -398,9 +429,9 @@ impl Journal {
                         };
                         cover(&mut covered, c, at)?;
                     }
-                    let sums_at = 8 + n as usize * 16;
-                    let counts_at = sums_at + pixels * BYTES_PER_PIXEL;
-                    let sums = decode_sums(&payload[sums_at..counts_at], pixels, 0)
+                    let counts_at = 8 + n as usize * 16;
+                    let sums_at = counts_at + pixels * 8;
+                    let sums = decode_sums(&payload[sums_at..], pixels, 0)
                         .map_err(|e| corrupt(format!("byte {at}: {e}")))?;
                     film.pixels = sums
                         .into_iter()
@@ -444,9 +475,13 @@ impl Journal {
 
     /// Append batch records and make them durable (one `fdatasync` for all of them).
     pub fn append(&mut self, records: &[(Coverage, Vec<u8>)]) -> std::io::Result<()> {
-        let mut bytes = Vec::new();
+        let size = records
+            .iter()
+            .map(|(_, sums)| FRAME + 16 + sums.len() + CHECK)
+            .sum();
+        let mut bytes = Vec::with_capacity(size);
         for (c, sums) in records {
-            frame(KIND_BATCH, &batch_payload(c, sums), &mut bytes);
+            batch_frame(c, sums, &mut bytes);
         }
         self.file.write_all(&bytes)?;
         self.file.sync_data()?;
@@ -488,19 +523,62 @@ enum Command {
 #[derive(Clone)]
 pub struct JournalWriter {
     tx: std::sync::mpsc::Sender<Command>,
+    pending: Arc<Pending>,
+    /// The writer thread, to unpark when a commit should not wait.
+    thread: std::thread::Thread,
 }
 
 /// How many records one group commit may hold at most.
 const GROUP: usize = 512;
+/// The least time between the end of one group commit and the start of the next: records that
+/// arrive meanwhile wait and share one `fdatasync`. Each sync is a disk flush (several device
+/// requests, interrupts and wake-ups), so a steady trickle of results costs at most ten a
+/// second; workers do not wait for acknowledgements, so the added latency costs them nothing.
+/// A record arriving after a quiet spell is written at once.
+pub const COMMIT_DELAY: Duration = Duration::from_millis(100);
+/// Once this many records wait, the commit starts without waiting out [`COMMIT_DELAY`]: under
+/// heavy load groups fill fast, and the delay would only cap the rate.
+pub const COMMIT_EARLY: usize = 32;
+
+/// What the submitting side tells the writer thread while it waits out the commit delay.
+struct Pending {
+    /// Records queued and not yet taken by the writer.
+    records: AtomicUsize,
+    /// A compaction is queued: commit now.
+    urgent: AtomicBool,
+}
 
 impl JournalWriter {
     pub fn start(mut journal: Journal) -> JournalWriter {
         let (tx, rx) = std::sync::mpsc::channel::<Command>();
-        std::thread::Builder::new()
+        let pending = Arc::new(Pending {
+            records: AtomicUsize::new(0),
+            urgent: AtomicBool::new(false),
+        });
+        let shared = pending.clone();
+        let thread = std::thread::Builder::new()
             .name("journal".into())
             .spawn(move || {
+                let pending = shared;
                 let mut failed: Option<String> = None;
+                let mut last_commit: Option<Instant> = None;
                 while let Ok(first) = rx.recv() {
+                    // Park (rather than wait on the channel, which would wake for every
+                    // record) until the next commit may start or enough records wait, then
+                    // take everything queued.
+                    if let (Some(at), Command::Append(..)) = (last_commit, &first) {
+                        let earliest = at + COMMIT_DELAY;
+                        loop {
+                            let now = Instant::now();
+                            if now >= earliest
+                                || pending.records.load(Ordering::Acquire) >= COMMIT_EARLY
+                                || pending.urgent.load(Ordering::Acquire)
+                            {
+                                break;
+                            }
+                            std::thread::park_timeout(earliest - now);
+                        }
+                    }
                     let mut commands = vec![first];
                     while commands.len() < GROUP {
                         match rx.try_recv() {
@@ -508,11 +586,13 @@ impl JournalWriter {
                             Err(_) => break,
                         }
                     }
+                    pending.urgent.store(false, Ordering::Release);
                     let mut appends: Vec<(Coverage, Vec<u8>)> = Vec::new();
                     let mut waiting = Vec::new();
                     for c in commands {
                         match c {
                             Command::Append(cov, sums, done) => {
+                                pending.records.fetch_sub(1, Ordering::AcqRel);
                                 appends.push((cov, sums));
                                 waiting.push(done);
                             }
@@ -532,10 +612,17 @@ impl JournalWriter {
                         }
                     }
                     let _ = flush(&mut journal, &mut appends, &mut waiting, &mut failed);
+                    last_commit = Some(Instant::now());
                 }
             })
-            .expect("start the journal thread");
-        JournalWriter { tx }
+            .expect("start the journal thread")
+            .thread()
+            .clone();
+        JournalWriter {
+            tx,
+            pending,
+            thread,
+        }
     }
 
     /// Queue an append without waiting (call while holding the job's lock, to keep the order
@@ -546,7 +633,11 @@ impl JournalWriter {
         sums: Vec<u8>,
     ) -> tokio::sync::oneshot::Receiver<Result<(), String>> {
         let (done, wait) = tokio::sync::oneshot::channel();
+        let queued = self.pending.records.fetch_add(1, Ordering::AcqRel) + 1;
         let _ = self.tx.send(Command::Append(coverage, sums, done));
+        if queued == COMMIT_EARLY {
+            self.thread.unpark();
+        }
         wait
     }
 
@@ -560,6 +651,8 @@ impl JournalWriter {
         let _ = self
             .tx
             .send(Command::Compact(Box::new(film), covered, done));
+        self.pending.urgent.store(true, Ordering::Release);
+        self.thread.unpark();
         wait
     }
 }

@@ -31,8 +31,10 @@ use crate::{Bundle, LightSamplerKind, RenderSettings, SamplerKind, Scene};
 
 /// How often a rendering worker tells the coordinator it is alive.
 pub const HEARTBEAT: Duration = Duration::from_secs(1);
-/// Submissions awaiting their acknowledgement at once, at most.
-const MAX_SUBMITS_IN_FLIGHT: usize = 16;
+/// Submissions awaiting their acknowledgement at once, at most: the coordinator's limit of
+/// concurrent requests a connection. The coordinator acknowledges a result once its journal
+/// holds it durably, and groups those syncs (up to 0.1 s apart), so a fast worker needs many.
+const MAX_SUBMITS_IN_FLIGHT: usize = 64;
 /// Work kept in hand beyond what is rendering, at the measured throughput.
 const AHEAD: Duration = Duration::from_millis(500);
 const BACKOFF_MIN: Duration = Duration::from_millis(100);
