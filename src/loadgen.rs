@@ -1,6 +1,7 @@
 //! `tessera loadgen`: coordinator capacity. Starts a coordinator process on loopback with a job
 //! of tiny batches, plays many workers against it (each leases a few batches at a time and
-//! submits valid, all-zero sums at once), and reports merged results per second and the
+//! submits at once the real sums of one rendered batch of that tile size, so every result has
+//! the size and shape of real work), and reports merged results per second and the
 //! coordinator's CPU use, measured from /proc over the same interval. The coordinator keeps its
 //! journal as usual (every result made durable before it is acknowledged).
 
@@ -77,6 +78,7 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
     };
     // Keep draining the coordinator's log so it never blocks on a full pipe.
     std::thread::spawn(move || for _ in lines {});
+    let sums = Arc::new(rendered_sums(args.tile)?);
 
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -95,6 +97,7 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
         for i in 0..args.workers {
             let mut client = clients[(i % channels) as usize].clone();
             let (merged, leases, stop) = (merged.clone(), leases.clone(), stop.clone());
+            let sums = sums.clone();
             tasks.push(tokio::spawn(async move {
                 let id = client
                     .join(JoinRequest {
@@ -115,21 +118,23 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
                         .await?
                         .into_inner();
                     leases.fetch_add(1, Ordering::Relaxed);
+                    // Submit the lease's batches together, without waiting for each
+                    // acknowledgement in turn, as a real worker does.
+                    let mut submits = tokio::task::JoinSet::new();
                     for b in lease.batches {
-                        let sums = vec![
-                            0u8;
-                            (b.width * b.height) as usize
-                                * tessera_proto::SUM_BYTES_PER_PIXEL
-                        ];
-                        let reply = client
-                            .submit(SubmitRequest {
-                                worker_id: id.clone(),
-                                tile: b.tile,
-                                pass: b.pass,
-                                sums,
-                                stats: None,
-                            })
-                            .await?
+                        let request = SubmitRequest {
+                            worker_id: id.clone(),
+                            tile: b.tile,
+                            pass: b.pass,
+                            sums: sums.for_tile(b.width, b.height),
+                            stats: None,
+                        };
+                        let mut client = client.clone();
+                        submits.spawn(async move { client.submit(request).await });
+                    }
+                    while let Some(reply) = submits.join_next().await {
+                        let reply = reply
+                            .map_err(|e| tonic::Status::internal(e.to_string()))??
                             .into_inner();
                         if reply.merged {
                             merged.fetch_add(1, Ordering::Relaxed);
@@ -165,11 +170,11 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
     let _ = std::fs::remove_dir_all(tessera_coordinator::default_state_dir(&out));
     let ((results, lease_calls, secs), cpu) = (seconds, cpu);
     println!(
-        "coordinator capacity: {} simulated workers, {}x{} tiles ({} bytes a result), {:.1} s",
+        "coordinator capacity: {} simulated workers, {}x{} tiles (about {} bytes a result), {:.1} s",
         args.workers,
         args.tile,
         args.tile,
-        (args.tile * args.tile) as usize * tessera_proto::SUM_BYTES_PER_PIXEL,
+        sums.full.len(),
         secs
     );
     println!("merged results/s  {:>10.0}", results as f64 / secs);
@@ -180,4 +185,55 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
         cpu
     );
     Ok(())
+}
+
+/// The encoded sums of one real 1-sample batch of the embedded default scene (the job's batch
+/// size), for a full tile
+/// and (rendered on demand, once each) for the narrower tiles at the image's edges.
+struct RenderedSums {
+    full: Vec<u8>,
+    tile: u32,
+    scene: tessera_worker::Scene,
+    edges: std::sync::Mutex<std::collections::HashMap<(u32, u32), Vec<u8>>>,
+}
+
+impl RenderedSums {
+    fn render(scene: &tessera_worker::Scene, width: u32, height: u32) -> Vec<u8> {
+        let settings = scene.settings;
+        let lights =
+            tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
+        // From the middle of the image, where the pixels see lit walls.
+        let (width, height) = (width.min(scene.width), height.min(scene.height));
+        let tile = tessera_worker::film::Tile {
+            x: (scene.width - width) / 2,
+            y: (scene.height - height) / 2,
+            width,
+            height,
+        };
+        let mut stats = tessera_worker::integrator::PathStats::default();
+        let sums =
+            tessera_worker::render::render_tile(scene, &lights, &settings, &tile, 0..1, &mut stats);
+        tessera_worker::wire::encode_sums(&sums)
+    }
+
+    fn for_tile(&self, width: u32, height: u32) -> Vec<u8> {
+        if (width, height) == (self.tile, self.tile) {
+            return self.full.clone();
+        }
+        let mut edges = self.edges.lock().expect("edges lock");
+        edges
+            .entry((width, height))
+            .or_insert_with(|| Self::render(&self.scene, width, height))
+            .clone()
+    }
+}
+
+fn rendered_sums(tile: u32) -> Result<RenderedSums> {
+    let scene = crate::load_scene(None)?;
+    Ok(RenderedSums {
+        full: RenderedSums::render(&scene, tile, tile),
+        tile,
+        scene,
+        edges: Default::default(),
+    })
 }
