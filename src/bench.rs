@@ -37,6 +37,9 @@ pub struct BenchArgs {
     /// batch size.
     #[arg(long)]
     farm: bool,
+    /// With --farm: how many rounds of all the ways to time (the median is reported).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
+    rounds: u32,
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
@@ -156,9 +159,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
     Ok(())
 }
 
-/// Msamples/s of the same job three ways, in one run.
+/// Msamples/s of the same job three ways, in one run. The machine is shared and its speed
+/// drifts by several percent within seconds, so every run of a farm way sits between two runs
+/// of the plain renderer and is compared with their mean; `rounds` rounds time every way once
+/// each in a rotating order, and the median change of each way is the figure.
 fn farm_overhead(args: &BenchArgs) -> Result<()> {
-    use std::process::{Command, Stdio};
     use std::sync::Arc;
 
     let (bundle, scene) = crate::load_bundle_and_scene(args.scene.as_deref())?;
@@ -178,19 +183,9 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
     let dir = std::env::temp_dir().join(format!("tessera-bench-farm-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     println!(
-        "farm overhead: {} {}x{}, {} spp, tile {}, {} spp a batch, {threads} threads",
-        scene.name, scene.width, scene.height, settings.spp, plan.tile, plan.batch_spp
+        "farm overhead: {} {}x{}, {} spp, tile {}, {} spp a batch, {threads} threads, {} rounds",
+        scene.name, scene.width, scene.height, settings.spp, plan.tile, plan.batch_spp, args.rounds
     );
-
-    let pool = thread_pool(Some(threads as u32))?;
-    let (_, _, plain) = render_with_progress(&scene, &settings, &pool, false);
-    drop(pool);
-    let plain_rate = samples / plain / 1e6;
-    println!(
-        "{:<36} {:>8.2} s {:>8.3} Msamples/s",
-        "plain in-process renderer", plain, plain_rate
-    );
-
     let scene = Arc::new(scene);
     let state = crate::farm::StateArgs {
         state: Some(dir.join("embedded.state")),
@@ -205,14 +200,22 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
         no_journal: true,
         ..state.clone()
     };
-    for (label, state, out) in [
-        ("tessera render (embedded farm)", &state, "embedded.exr"),
-        (
-            "tessera render --no-journal",
-            &unjournaled,
-            "unjournaled.exr",
-        ),
-    ] {
+    const WAYS: [&str; 3] = [
+        "tessera render (embedded farm)",
+        "tessera render --no-journal",
+        "coordinator + 2 worker processes",
+    ];
+    let mut changes: [Vec<f64>; 3] = Default::default();
+    let plain_run = || -> Result<f64> {
+        let pool = thread_pool(Some(threads as u32))?;
+        let (_, _, seconds) = render_with_progress(&scene, &settings, &pool, false);
+        Ok(seconds)
+    };
+    let way_run = |k: usize| -> Result<f64> {
+        if k == 2 {
+            return farm_processes(args, &settings, threads, &dir.join("farm.exr"));
+        }
+        let (state, out) = [(&state, "embedded.exr"), (&unjournaled, "unjournaled.exr")][k];
         let summary = crate::farm::render_embedded(
             bundle.clone(),
             scene.clone(),
@@ -223,35 +226,82 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
             threads,
             false,
         )?;
-        let rate = samples / summary.seconds / 1e6;
+        Ok(summary.seconds)
+    };
+    let mut before = plain_run()?;
+    println!(
+        "{:<42} {:>7.2} s {:>7.3} Msamples/s",
+        "plain in-process renderer",
+        before,
+        samples / before / 1e6
+    );
+    for round in 0..args.rounds as usize {
+        // Every way once a round, in a rotating order, each between two plain runs.
+        for j in 0..WAYS.len() {
+            let k = (j + round) % WAYS.len();
+            let seconds = way_run(k)?;
+            let after = plain_run()?;
+            let plain_rate = samples / ((before + after) / 2.0) / 1e6;
+            let rate = samples / seconds / 1e6;
+            let change = (rate / plain_rate - 1.0) * 100.0;
+            changes[k].push(change);
+            println!(
+                "round {}: {:<34} {:>7.2} s {:>7.3} Msamples/s ({change:+.1} % against plain {:.2} s | {:.2} s)",
+                round + 1,
+                WAYS[k],
+                seconds,
+                rate,
+                before,
+                after
+            );
+            before = after;
+        }
+    }
+    let farm = std::fs::read(dir.join("farm.exr"))?;
+    let identical = farm == std::fs::read(dir.join("embedded.exr"))?
+        && farm == std::fs::read(dir.join("unjournaled.exr"))?;
+    println!("median change against the mean of the plain runs just before and after:");
+    for (way, c) in WAYS.iter().zip(&mut changes) {
+        c.sort_by(f64::total_cmp);
+        let list: Vec<String> = c.iter().map(|v| format!("{v:+.1}")).collect();
         println!(
-            "{:<36} {:>8.2} s {:>8.3} Msamples/s ({:+.1} %)",
-            label,
-            summary.seconds,
-            rate,
-            (rate / plain_rate - 1.0) * 100.0
+            "  {way:<34} {:+.1} %  (sorted: {} %)",
+            median(c),
+            list.join(", ")
         );
     }
+    println!("farm and embedded EXRs (with and without journal) byte-identical: {identical}");
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
 
-    // A coordinator process and two worker processes on loopback.
+/// A coordinator process and two worker processes of `threads / 2` threads on loopback render
+/// the job to `output`; returns the coordinator's own render time.
+fn farm_processes(
+    args: &BenchArgs,
+    settings: &tessera_worker::RenderSettings,
+    threads: usize,
+    output: &std::path::Path,
+) -> Result<f64> {
+    use std::process::{Command, Stdio};
+
     let exe = std::env::current_exe()?;
-    let mut coord_args: Vec<String> = vec![
-        "coordinator".into(),
+    let mut coord_args: Vec<String> = vec!["coordinator".into()];
+    if let Some(p) = &args.scene {
+        coord_args.push(p.display().to_string());
+    }
+    coord_args.extend([
         "--listen".into(),
         "127.0.0.1:0".into(),
         "--fresh".into(),
         "--checkpoint-secs".into(),
         "0".into(),
         "-o".into(),
-    ];
-    coord_args.push(dir.join("farm.exr").display().to_string());
-    coord_args.extend([
+        output.display().to_string(),
         "--spp".into(),
         settings.spp.to_string(),
         "--seed".into(),
         settings.seed.to_string(),
-    ]);
-    coord_args.extend([
         "--light-sampler".into(),
         settings.light_sampler.name().into(),
         "--sampler".into(),
@@ -259,9 +309,6 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
     ]);
     if let Some(d) = settings.max_depth {
         coord_args.extend(["--max-depth".into(), d.to_string()]);
-    }
-    if let Some(p) = &args.scene {
-        coord_args.insert(1, p.display().to_string());
     }
     let mut coordinator = Command::new(&exe)
         .args(&coord_args)
@@ -278,11 +325,12 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
             break;
         }
     }
-    let url = format!(
-        "http://{}",
-        url.ok_or_else(|| anyhow::anyhow!("the coordinator did not start"))?
-    );
-    let start = Instant::now();
+    let Some(url) = url else {
+        let _ = coordinator.kill();
+        let _ = coordinator.wait();
+        anyhow::bail!("the coordinator did not start");
+    };
+    let url = format!("http://{url}");
     let mut workers = Vec::new();
     for _ in 0..2 {
         workers.push(
@@ -308,23 +356,22 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
                 .find_map(|f| f.strip_suffix(" s").and_then(|v| v.parse::<f64>().ok()));
         }
     }
-    coordinator.wait()?;
+    let status = coordinator.wait()?;
     for mut w in workers {
         w.wait()?;
     }
-    let seconds = seconds.unwrap_or_else(|| start.elapsed().as_secs_f64());
-    let rate = samples / seconds / 1e6;
-    println!(
-        "{:<36} {:>8.2} s {:>8.3} Msamples/s ({:+.1} %)",
-        "coordinator + 2 worker processes",
-        seconds,
-        rate,
-        (rate / plain_rate - 1.0) * 100.0
-    );
-    let farm = std::fs::read(dir.join("farm.exr"))?;
-    let same = farm == std::fs::read(dir.join("embedded.exr"))?
-        && farm == std::fs::read(dir.join("unjournaled.exr"))?;
-    println!("farm and embedded EXRs (with and without journal) byte-identical: {same}");
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok(())
+    match seconds {
+        Some(s) if status.success() => Ok(s),
+        _ => anyhow::bail!("the coordinator failed ({status})"),
+    }
+}
+
+/// The median of sorted values (the mean of the middle two for an even count).
+fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        (sorted[n / 2 - 1] + sorted[n / 2]) / 2.0
+    }
 }
