@@ -38,7 +38,7 @@ pub struct BenchArgs {
     #[arg(long)]
     farm: bool,
     /// With --farm: how many rounds of all the ways to time (the median is reported).
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
     rounds: u32,
 }
 
@@ -162,7 +162,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
 /// Msamples/s of the same job three ways, in one run. The machine is shared and its speed
 /// drifts by several percent within seconds, so every run of a farm way sits between two runs
 /// of the plain renderer and is compared with their mean; `rounds` rounds time every way once
-/// each in a rotating order, and the median change of each way is the figure.
+/// each in a rotating order. Reported: each way's median change, and its best run against the
+/// best plain run.
 fn farm_overhead(args: &BenchArgs) -> Result<()> {
     use std::sync::Arc;
 
@@ -228,7 +229,10 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
         )?;
         Ok(summary.seconds)
     };
+    let mut best_plain = f64::INFINITY;
+    let mut best = [f64::INFINITY; 3];
     let mut before = plain_run()?;
+    best_plain = best_plain.min(before);
     println!(
         "{:<42} {:>7.2} s {:>7.3} Msamples/s",
         "plain in-process renderer",
@@ -241,6 +245,8 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
             let k = (j + round) % WAYS.len();
             let seconds = way_run(k)?;
             let after = plain_run()?;
+            best[k] = best[k].min(seconds);
+            best_plain = best_plain.min(after);
             let plain_rate = samples / ((before + after) / 2.0) / 1e6;
             let rate = samples / seconds / 1e6;
             let change = (rate / plain_rate - 1.0) * 100.0;
@@ -260,13 +266,20 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
     let farm = std::fs::read(dir.join("farm.exr"))?;
     let identical = farm == std::fs::read(dir.join("embedded.exr"))?
         && farm == std::fs::read(dir.join("unjournaled.exr"))?;
-    println!("median change against the mean of the plain runs just before and after:");
-    for (way, c) in WAYS.iter().zip(&mut changes) {
+    // Two summaries that a slow spell of the machine cannot bias much: the median of the
+    // bracketed changes, and the best run of each way against the best plain run (noise only
+    // ever adds time).
+    println!(
+        "{:<36} {:>8} {:>9}   bracketed changes, sorted",
+        "change against the plain renderer", "median", "best/best"
+    );
+    for ((way, c), b) in WAYS.iter().zip(&mut changes).zip(best) {
         c.sort_by(f64::total_cmp);
         let list: Vec<String> = c.iter().map(|v| format!("{v:+.1}")).collect();
         println!(
-            "  {way:<34} {:+.1} %  (sorted: {} %)",
+            "  {way:<34} {:>+7.1}% {:>+8.1}%   {} %",
             median(c),
+            (best_plain / b - 1.0) * 100.0,
             list.join(", ")
         );
     }
