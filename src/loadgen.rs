@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, anyhow};
 use clap::Args;
 use tessera_proto::coordinator_client::CoordinatorClient;
-use tessera_proto::{JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
+use tessera_proto::{BatchSums, JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
 
 #[derive(Args)]
 pub struct LoadgenArgs {
@@ -118,28 +118,30 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
                         .await?
                         .into_inner();
                     leases.fetch_add(1, Ordering::Relaxed);
-                    // Submit the lease's batches together, without waiting for each
-                    // acknowledgement in turn, as a real worker does.
-                    let mut submits = tokio::task::JoinSet::new();
-                    for b in lease.batches {
-                        let request = SubmitRequest {
-                            worker_id: id.clone(),
+                    // Submit the lease's batches together in one call, as a real worker
+                    // sends the batches that finish close together.
+                    let batches: Vec<BatchSums> = lease
+                        .batches
+                        .iter()
+                        .map(|b| BatchSums {
                             tile: b.tile,
                             pass: b.pass,
                             sums: sums.for_tile(b.width, b.height),
                             stats: None,
-                        };
-                        let mut client = client.clone();
-                        submits.spawn(async move { client.submit(request).await });
+                        })
+                        .collect();
+                    if batches.is_empty() {
+                        continue;
                     }
-                    while let Some(reply) = submits.join_next().await {
-                        let reply = reply
-                            .map_err(|e| tonic::Status::internal(e.to_string()))??
-                            .into_inner();
-                        if reply.merged {
-                            merged.fetch_add(1, Ordering::Relaxed);
-                        }
-                    }
+                    let reply = client
+                        .submit(SubmitRequest {
+                            worker_id: id.clone(),
+                            batches,
+                        })
+                        .await?
+                        .into_inner();
+                    let n = reply.merged.iter().filter(|m| **m).count();
+                    merged.fetch_add(n as u64, Ordering::Relaxed);
                 }
                 Ok::<_, tonic::Status>(())
             }));

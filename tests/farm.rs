@@ -7,7 +7,8 @@ use std::time::Duration;
 
 use common::*;
 use tessera_proto::coordinator_client::CoordinatorClient;
-use tessera_proto::{JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
+use tessera_proto::{BatchSums, JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
+use tessera_worker::film::PixelSum;
 
 #[test]
 fn three_workers_give_the_bytes_of_tessera_render() {
@@ -97,20 +98,25 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
         let pixels = (b.width * b.height) as usize;
         let submit = |sums: Vec<u8>, tile: u32, pass: u32| SubmitRequest {
             worker_id: id.clone(),
-            tile,
-            pass,
-            sums,
-            stats: None,
+            batches: vec![BatchSums {
+                tile,
+                pass,
+                sums,
+                stats: None,
+            }],
         };
+        let zeros = tessera_worker::wire::encode_sums(&vec![PixelSum::default(); pixels]);
         // Malformed: wrong size; impossible sums; a batch never leased; one that does not exist.
         let wrong_size = client
             .submit(submit(vec![0u8; 5], b.tile, b.pass))
             .await
             .unwrap_err();
         assert_eq!(wrong_size.code(), tonic::Code::InvalidArgument);
-        let mut forged = vec![0u8; pixels * 96];
-        forged[0] = 1; // a positive sum with a zero sum of squares
-        forged[15] = 0x40;
+        // A positive sum with a zero sum of squares.
+        let mut impossible = vec![PixelSum::default(); pixels];
+        impossible[0].sum[0] = 1 << 70;
+        impossible[0].count = (b.sample_end - b.sample_begin) as u64;
+        let forged = tessera_worker::wire::encode_sums(&impossible);
         assert_eq!(
             client
                 .submit(submit(forged, b.tile, b.pass))
@@ -120,7 +126,7 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
             tonic::Code::InvalidArgument
         );
         let never = client
-            .submit(submit(vec![0u8; pixels * 96], b.tile, b.pass + 1))
+            .submit(submit(zeros.clone(), b.tile, b.pass + 1))
             .await
             .unwrap_err();
         assert_eq!(
@@ -130,7 +136,7 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
             never.message()
         );
         let missing = client
-            .submit(submit(vec![0u8; pixels * 96], 9999, 0))
+            .submit(submit(zeros.clone(), 9999, 0))
             .await
             .unwrap_err();
         assert_eq!(missing.code(), tonic::Code::InvalidArgument);
@@ -209,16 +215,18 @@ fn a_duplicate_result_is_dropped_and_counted() {
                 let bytes = tessera_worker::wire::encode_sums(&sums);
                 let req = SubmitRequest {
                     worker_id: id.clone(),
-                    tile: b.tile,
-                    pass: b.pass,
-                    sums: bytes,
-                    stats: None,
+                    batches: vec![BatchSums {
+                        tile: b.tile,
+                        pass: b.pass,
+                        sums: bytes,
+                        stats: None,
+                    }],
                 };
                 let first = client.submit(req.clone()).await.unwrap().into_inner();
-                assert!(first.merged);
+                assert_eq!(first.merged, [true]);
                 if !first.job_done {
                     let again = client.submit(req).await.unwrap().into_inner();
-                    assert!(!again.merged, "a duplicate must be dropped");
+                    assert_eq!(again.merged, [false], "a duplicate must be dropped");
                 }
             }
         }
@@ -229,6 +237,116 @@ fn a_duplicate_result_is_dropped_and_counted() {
         !log.contains(" 0 duplicates dropped"),
         "duplicates must be counted: {log}"
     );
+    assert_eq!(
+        std::fs::read(dir.path().join("farm.exr")).unwrap(),
+        reference_render(dir.path(), "2")
+    );
+}
+
+#[test]
+fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
+    let dir = TempDir::new("farmmany");
+    let (c, url) = coordinator(
+        dir.path(),
+        &["--spp", "2", "--batch-spp", "1", "--tile", "64"],
+    );
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
+    rt.block_on(async {
+        let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
+        let id = client
+            .join(JoinRequest {
+                protocol_version: PROTOCOL_VERSION,
+                worker_name: "many".into(),
+                threads: 1,
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .worker_id;
+        let settings = tessera_worker::RenderSettings {
+            spp: 2,
+            ..scene.settings
+        };
+        let lights =
+            tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
+        let lease = client
+            .lease(LeaseRequest {
+                worker_id: id.clone(),
+                samples_per_second: 1e9,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(lease.batches.len(), 32, "16 tiles × 2 passes in one lease");
+        let good: Vec<BatchSums> = lease
+            .batches
+            .iter()
+            .map(|b| {
+                let tile = tessera_worker::Tile {
+                    x: b.x,
+                    y: b.y,
+                    width: b.width,
+                    height: b.height,
+                };
+                let sums = tessera_worker::render::render_tile(
+                    &scene,
+                    &lights,
+                    &settings,
+                    &tile,
+                    b.sample_begin..b.sample_end,
+                    &mut Default::default(),
+                );
+                BatchSums {
+                    tile: b.tile,
+                    pass: b.pass,
+                    sums: tessera_worker::wire::encode_sums(&sums),
+                    stats: None,
+                }
+            })
+            .collect();
+        let mut bad = good[1].clone();
+        bad.sums.truncate(bad.sums.len() - 1);
+        let refused = client
+            .submit(SubmitRequest {
+                worker_id: id.clone(),
+                batches: vec![good[0].clone(), bad, good[2].clone()],
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(refused.code(), tonic::Code::InvalidArgument);
+        assert!(
+            refused
+                .message()
+                .contains(&format!("tile {}, pass {}", good[1].tile, good[1].pass)),
+            "{}",
+            refused.message()
+        );
+        // The two good ones were merged all the same; the rest completes the job (in calls of
+        // 8 batches, under the coordinator's message limit, as a worker keeps them).
+        let mut merged = Vec::new();
+        let mut job_done = false;
+        for chunk in good.chunks(8) {
+            let reply = client
+                .submit(SubmitRequest {
+                    worker_id: id.clone(),
+                    batches: chunk.to_vec(),
+                })
+                .await
+                .unwrap()
+                .into_inner();
+            merged.extend(reply.merged);
+            job_done = reply.job_done;
+        }
+        let mut expected = vec![true; 32];
+        expected[0] = false;
+        expected[2] = false;
+        assert_eq!(merged, expected);
+        assert!(job_done);
+    });
+    let (ok, log) = c.wait(Duration::from_secs(60));
+    assert!(ok, "{log}");
+    assert!(log.contains("1 rejected"), "{log}");
     assert_eq!(
         std::fs::read(dir.path().join("farm.exr")).unwrap(),
         reference_render(dir.path(), "2")

@@ -203,7 +203,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
     let ids: Vec<String> = (0..3)
         .map(|i| state.join(&format!("w{i}"), "127.0.0.1:1", now).unwrap())
         .collect();
-    let sums = vec![0u8; 16 * 96];
+    let sums = tessera_worker::wire::encode_sums(&[tessera_worker::film::PixelSum::default(); 16]);
     let seeds: Vec<(u8, Vec<u8>)> = vec![
         (
             0,
@@ -241,15 +241,17 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
             4,
             SubmitRequest {
                 worker_id: ids[0].clone(),
-                tile: 1,
-                pass: 0,
-                sums,
-                stats: Some(RenderStats {
-                    rays: 5,
-                    segments: 3,
-                    paths: 2,
-                    non_finite: 0,
-                }),
+                batches: vec![BatchSums {
+                    tile: 1,
+                    pass: 0,
+                    sums,
+                    stats: Some(RenderStats {
+                        rays: 5,
+                        segments: 3,
+                        paths: 2,
+                        non_finite: 0,
+                    }),
+                }],
             }
             .encode_to_vec(),
         ),
@@ -296,24 +298,26 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
             }
             4 => {
                 if let Ok(m) = SubmitRequest::decode(bytes.as_slice()) {
-                    let s = m.stats.unwrap_or_default();
-                    let stats = PathStats {
-                        rays: s.rays,
-                        segments: s.segments,
-                        paths: s.paths,
-                        non_finite: s.non_finite,
-                        ..Default::default()
-                    };
-                    let _ = state.submit(
-                        &m.worker_id,
-                        BatchId {
-                            tile: m.tile,
-                            pass: m.pass,
-                        },
-                        &m.sums,
-                        stats,
-                        t,
-                    );
+                    for b in m.batches {
+                        let s = b.stats.unwrap_or_default();
+                        let stats = PathStats {
+                            rays: s.rays,
+                            segments: s.segments,
+                            paths: s.paths,
+                            non_finite: s.non_finite,
+                            ..Default::default()
+                        };
+                        let _ = state.submit(
+                            &m.worker_id,
+                            BatchId {
+                                tile: b.tile,
+                                pass: b.pass,
+                            },
+                            &b.sums,
+                            stats,
+                            t,
+                        );
+                    }
                 }
             }
             _ => {

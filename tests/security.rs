@@ -7,7 +7,9 @@ use std::time::Duration;
 
 use common::*;
 use tessera_proto::coordinator_client::CoordinatorClient;
-use tessera_proto::{JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
+use tessera_proto::{BatchSums, JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
+use tessera_worker::film::PixelSum;
+use tessera_worker::wire::encode_sums;
 use tonic::Request;
 
 fn with_token<T>(message: T, token: &str) -> Request<T> {
@@ -80,17 +82,24 @@ fn rogue_clients_merge_nothing_and_are_logged() {
             with_token(
                 SubmitRequest {
                     worker_id: worker.into(),
-                    tile,
-                    pass,
-                    sums,
-                    stats: None,
+                    batches: vec![BatchSums {
+                        tile,
+                        pass,
+                        sums,
+                        stats: None,
+                    }],
                 },
                 "s3cret",
             )
         };
+        let zeros = encode_sums(&vec![PixelSum::default(); pixels]);
+        let mut longer = zeros.clone();
+        longer.extend_from_slice(&encode_sums(&[PixelSum::default()]));
+        let mut impossible = vec![PixelSum::default(); pixels];
+        impossible[pixels - 1].sum[2] = u128::MAX >> 8;
         let codes = [
             client
-                .submit(submit(vec![0; pixels * 96], b.tile, b.pass + 1, &id))
+                .submit(submit(zeros.clone(), b.tile, b.pass + 1, &id))
                 .await
                 .unwrap_err()
                 .code(), // not leased
@@ -100,17 +109,17 @@ fn rogue_clients_merge_nothing_and_are_logged() {
                 .unwrap_err()
                 .code(), // wrong size
             client
-                .submit(submit(vec![0; pixels * 96 + 96], b.tile, b.pass, &id))
+                .submit(submit(longer, b.tile, b.pass, &id))
                 .await
                 .unwrap_err()
                 .code(), // wrong size
             client
-                .submit(submit(vec![0xff; pixels * 96], b.tile, b.pass, &id))
+                .submit(submit(encode_sums(&impossible), b.tile, b.pass, &id))
                 .await
                 .unwrap_err()
                 .code(), // impossible sums
             client
-                .submit(submit(vec![0; pixels * 96], b.tile, b.pass, "w999"))
+                .submit(submit(zeros, b.tile, b.pass, "w999"))
                 .await
                 .unwrap_err()
                 .code(), // unknown worker

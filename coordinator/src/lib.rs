@@ -335,8 +335,9 @@ pub async fn run(
         tile_size: config.tile_size,
         batch_spp: config.batch_spp,
     };
-    let max_message =
-        (config.tile_size as usize).pow(2) * tessera_proto::MAX_SUM_BYTES_PER_PIXEL + (1 << 20);
+    let max_message = (config.tile_size as usize).pow(2) * tessera_proto::MAX_SUM_BYTES_PER_PIXEL
+        + tessera_proto::SUBMIT_BYTES_TARGET
+        + (1 << 20);
     let service = service::CoordinatorService {
         state: state.clone(),
         bundle: Arc::new(config.bundle.clone()),

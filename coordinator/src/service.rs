@@ -186,48 +186,72 @@ impl Coordinator for CoordinatorService {
     ) -> Result<Response<SubmitReply>, Status> {
         let address = peer(&request);
         let r = request.into_inner();
-        let stats = r.stats.map_or_else(PathStats::default, |s| PathStats {
-            rays: s.rays,
-            segments: s.segments,
-            paths: s.paths,
-            non_finite: s.non_finite,
-            ..PathStats::default()
-        });
-        let batch = BatchId {
-            tile: r.tile,
-            pass: r.pass,
-        };
-        let (outcome, durable, job_done) = {
+        if r.batches.len() > tessera_proto::MAX_BATCHES_PER_SUBMIT {
+            let message = format!(
+                "{} batches in one submission; at most {}",
+                r.batches.len(),
+                tessera_proto::MAX_BATCHES_PER_SUBMIT
+            );
+            self.reporter
+                .log(&format!("rejected a request from {address}: {message}"));
+            return Err(Status::invalid_argument(message));
+        }
+        let mut merged = Vec::with_capacity(r.batches.len());
+        let mut durable = Vec::new();
+        let mut refused: Option<Status> = None;
+        let job_done = {
             let mut state = self.state.lock().expect("state lock");
-            let outcome = state
-                .submit(&r.worker_id, batch, &r.sums, stats, Instant::now())
-                .map_err(|e| self.status(e, &address))?;
-            // Queue the journal record under the lock, so appends and snapshots keep their order.
-            let durable = match (&self.journal, outcome) {
-                (Some(j), SubmitOutcome::Merged) => {
+            for b in r.batches {
+                let stats = b.stats.map_or_else(PathStats::default, |s| PathStats {
+                    rays: s.rays,
+                    segments: s.segments,
+                    paths: s.paths,
+                    non_finite: s.non_finite,
+                    ..PathStats::default()
+                });
+                let batch = BatchId {
+                    tile: b.tile,
+                    pass: b.pass,
+                };
+                let outcome =
+                    match state.submit(&r.worker_id, batch, &b.sums, stats, Instant::now()) {
+                        Ok(o) => o,
+                        Err(e @ RequestError::UnknownWorker(_)) => {
+                            return Err(self.status(e, &address));
+                        }
+                        Err(e) => {
+                            // Logged and counted; the others still count.
+                            let status = self.status(e, &address);
+                            refused.get_or_insert(status);
+                            merged.push(false);
+                            continue;
+                        }
+                    };
+                // Queue the journal record under the lock, so appends and snapshots keep their
+                // order.
+                if let (Some(j), SubmitOutcome::Merged) = (&self.journal, outcome) {
                     let range = state.plan().batch_range(batch);
-                    Some(j.queue_append(
+                    durable.push(j.queue_append(
                         Coverage {
                             batch,
                             begin: range.start,
                             end: range.end,
                         },
-                        r.sums,
-                    ))
+                        b.sums,
+                    ));
                 }
-                _ => None,
-            };
-            let job_done = state.is_complete();
+                merged.push(outcome == SubmitOutcome::Merged);
+            }
             self.reporter.progress(
                 state.counters().samples_merged,
                 state.total_samples(),
                 state.worker_count(),
             );
             self.flush_events(&mut state);
-            (outcome, durable, job_done)
+            state.is_complete()
         };
-        if let Some(wait) = durable {
-            // Acknowledge only once the batch is durable.
+        // Acknowledge only once every merged batch is durable.
+        for wait in durable {
             let result = wait
                 .await
                 .unwrap_or_else(|_| Err("the journal thread is gone".into()));
@@ -239,13 +263,13 @@ impl Coordinator for CoordinatorService {
                 )));
             }
         }
-        if outcome == SubmitOutcome::Merged {
+        if merged.iter().any(|m| *m) {
             self.merged.notify_one();
         }
-        Ok(Response::new(SubmitReply {
-            merged: outcome == SubmitOutcome::Merged,
-            job_done,
-        }))
+        if let Some(status) = refused {
+            return Err(status);
+        }
+        Ok(Response::new(SubmitReply { merged, job_done }))
     }
 
     async fn leave(&self, request: Request<LeaveRequest>) -> Result<Response<LeaveReply>, Status> {

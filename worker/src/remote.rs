@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 
 use tessera_proto::coordinator_client::CoordinatorClient;
 use tessera_proto::{
-    FetchBundleRequest, HeartbeatRequest, JoinRequest, LeaseRequest, LeaveRequest,
-    PROTOCOL_VERSION, RenderStats, SubmitRequest,
+    BatchSums, FetchBundleRequest, HeartbeatRequest, JoinRequest, LeaseRequest, LeaveRequest,
+    MAX_BATCHES_PER_SUBMIT, PROTOCOL_VERSION, RenderStats, SUBMIT_BYTES_TARGET, SubmitRequest,
 };
 use tokio::sync::{mpsc, watch};
 use tonic::Code;
@@ -37,6 +37,9 @@ pub const HEARTBEAT: Duration = Duration::from_secs(1);
 const MAX_SUBMITS_IN_FLIGHT: usize = 64;
 /// Work kept in hand beyond what is rendering, at the measured throughput.
 const AHEAD: Duration = Duration::from_millis(500);
+/// How long a finished batch may wait for others to share its submission (one call for a few
+/// batches spares the per-call costs on both sides). Nothing waits once nothing is rendering.
+const SUBMIT_DELAY: Duration = Duration::from_millis(100);
 const BACKOFF_MIN: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(5);
 /// The largest message a worker accepts (the scene bundle comes in one).
@@ -502,8 +505,12 @@ impl Session {
         };
         let mut finishing = false;
         let mut next_lease = Instant::now();
-        let mut submits: tokio::task::JoinSet<(u32, u32, Result<bool, tonic::Status>)> =
+        let mut submits: tokio::task::JoinSet<(String, Result<bool, tonic::Status>)> =
             tokio::task::JoinSet::new();
+        // Finished batches not yet sent, their bytes, and when the first of them finished.
+        let mut pending: Vec<BatchSums> = Vec::new();
+        let mut pending_bytes = 0usize;
+        let mut pending_since = Instant::now();
         let mut heartbeat = tokio::time::interval(HEARTBEAT);
         heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
@@ -540,14 +547,37 @@ impl Session {
                     self.spawn(b, &tx);
                 }
             }
-            if finishing && in_flight == 0 && submits.is_empty() {
+            let send_now = !pending.is_empty()
+                && (in_flight == 0
+                    || pending.len() >= MAX_BATCHES_PER_SUBMIT
+                    || pending_bytes >= SUBMIT_BYTES_TARGET
+                    || pending_since.elapsed() >= SUBMIT_DELAY);
+            if send_now && submits.len() < MAX_SUBMITS_IN_FLIGHT {
+                let batches = std::mem::take(&mut pending);
+                pending_bytes = 0;
+                let what = describe(&batches);
+                let request = SubmitRequest {
+                    worker_id: self.worker_id.clone(),
+                    batches,
+                };
+                // Submit without waiting: the coordinator acknowledges only once the batches
+                // are durable, and rendering and leasing must not wait for its disk.
+                let mut client = self.client.clone();
+                submits.spawn(async move {
+                    (
+                        what,
+                        client.submit(request).await.map(|r| r.get_ref().job_done),
+                    )
+                });
+            }
+            if finishing && in_flight == 0 && submits.is_empty() && pending.is_empty() {
                 self.leave("interrupted; finished the batches in hand")
                     .await;
                 return SessionEnd::Interrupted;
             }
             let wait_for_lease = tokio::time::sleep_until(next_lease.into());
             tokio::select! {
-                Some(result) = rx.recv(), if submits.len() < MAX_SUBMITS_IN_FLIGHT => {
+                Some(result) = rx.recv() => {
                     in_flight -= 1;
                     in_flight_samples -= result.samples;
                     let (sums, stats) = match result.sums {
@@ -561,30 +591,29 @@ impl Session {
                     throughput.record(result.samples, result.seconds);
                     totals.0 += 1;
                     totals.1 += result.samples;
-                    let request = SubmitRequest {
-                        worker_id: self.worker_id.clone(),
+                    if pending.is_empty() {
+                        pending_since = Instant::now();
+                    }
+                    pending_bytes += sums.len();
+                    pending.push(BatchSums {
                         tile: result.batch.tile,
                         pass: result.batch.pass,
                         sums,
                         stats: Some(RenderStats { rays: stats.rays, segments: stats.segments, paths: stats.paths, non_finite: stats.non_finite }),
-                    };
-                    // Submit without waiting: the coordinator acknowledges only once the batch is
-                    // durable, and rendering and leasing must not wait for its disk.
-                    let mut client = self.client.clone();
-                    let (tile, pass) = (result.batch.tile, result.batch.pass);
-                    submits.spawn(async move { (tile, pass, client.submit(request).await.map(|r| r.get_ref().job_done)) });
+                    });
                 }
                 Some(joined) = submits.join_next(), if !submits.is_empty() => {
                     match joined {
-                        Ok((_, _, Ok(true))) => return SessionEnd::Done,
-                        Ok((_, _, Ok(false))) => {}
-                        Ok((tile, pass, Err(s))) if s.code() == Code::InvalidArgument => {
-                            (self.log)(&format!("the coordinator rejected tile {tile} pass {pass}: {}", s.message()));
+                        Ok((_, Ok(true))) => return SessionEnd::Done,
+                        Ok((_, Ok(false))) => {}
+                        Ok((what, Err(s))) if s.code() == Code::InvalidArgument => {
+                            (self.log)(&format!("the coordinator rejected {what}: {}", s.message()));
                         }
-                        Ok((_, _, Err(s))) => return SessionEnd::Lost(s.message().to_string()),
+                        Ok((_, Err(s))) => return SessionEnd::Lost(s.message().to_string()),
                         Err(e) => return SessionEnd::Lost(format!("a submission task failed: {e}")),
                     }
                 }
+                _ = tokio::time::sleep_until((pending_since + SUBMIT_DELAY).into()), if !pending.is_empty() && submits.len() < MAX_SUBMITS_IN_FLIGHT => {}
                 _ = heartbeat.tick() => {
                     match self.client.heartbeat(HeartbeatRequest { worker_id: self.worker_id.clone() }).await {
                         Ok(r) if r.get_ref().job_done => return SessionEnd::Done,
@@ -605,5 +634,19 @@ impl Session {
                 _ = wait_for_lease, if !finishing && Instant::now() < next_lease => {}
             }
         }
+    }
+}
+
+/// "tile 3 pass 1" or "4 batches (tile 3 pass 1, …)", for the log.
+fn describe(batches: &[BatchSums]) -> String {
+    match batches {
+        [b] => format!("tile {} pass {}", b.tile, b.pass),
+        [b, ..] => format!(
+            "a submission of {} batches (tile {} pass {}, …)",
+            batches.len(),
+            b.tile,
+            b.pass
+        ),
+        [] => "an empty submission".into(),
     }
 }
