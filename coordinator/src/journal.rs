@@ -4,9 +4,10 @@
 //!
 //! Why an append-only file and not an embedded database: the records are write-once and only
 //! ever read back whole, in order, at start-up; a log with per-record checksums and one
-//! `fdatasync` per group of records (group commit: every submission waiting at that moment) is
-//! the simplest structure with exactly the guarantees needed, and it keeps the write cost to
-//! the bytes of the sums plus one sync.
+//! `fdatasync` per group of records (group commit: every submission waiting at that moment,
+//! and at most one commit per [`COMMIT_DELAY`] unless [`COMMIT_EARLY`] records wait) is the
+//! simplest structure with exactly the guarantees needed, and it keeps the write cost to the
+//! bytes of the sums plus a few syncs a second.
 //!
 //! File `journal` in the state folder:
 //! - a header record (the job's identity and plan parameters), then
@@ -766,6 +767,65 @@ mod tests {
             .err()
             .unwrap();
         assert!(matches!(e, JournalError::Corrupt { .. }), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_writer_groups_commits_and_keeps_every_record_and_the_order() {
+        let dir = std::env::temp_dir().join(format!("tessera-writer-{}", std::process::id()));
+        // 64 tiles of one pixel, 3 passes of one sample.
+        let tiles = plan_tiles(8, 8, 1);
+        let (j, _) = Journal::open(&dir, header("0"), 8, 8, &tiles, true).unwrap();
+        let writer = JournalWriter::start(j);
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap();
+        let coverage = |tile: u32, pass: u32| Coverage {
+            batch: BatchId { tile, pass },
+            begin: pass,
+            end: pass + 1,
+        };
+        rt.block_on(async {
+            // A first record, then a burst of more than COMMIT_EARLY while the delay runs.
+            writer
+                .queue_append(coverage(0, 0), sums(1, 1.0, 1))
+                .await
+                .unwrap()
+                .unwrap();
+            let waits: Vec<_> = (1..64)
+                .map(|t| writer.queue_append(coverage(t, 0), sums(1, 1.0, 1)))
+                .collect();
+            for w in waits {
+                w.await.unwrap().unwrap();
+            }
+            // Records queued before a compaction are in its snapshot; later ones follow it.
+            let mut film = Film::new(8, 8);
+            let mut p = PixelSum::default();
+            p.add_sample(glam::Vec3A::splat(1.0));
+            film.pixels.fill(p);
+            let before = writer.queue_append(coverage(5, 1), sums(1, 1.0, 1));
+            let mut covered: Vec<Coverage> = (0..64).map(|t| coverage(t, 0)).collect();
+            covered.push(coverage(5, 1));
+            film.pixels[5].merge(&p);
+            let compacted = writer.queue_compact(film, covered);
+            let after = writer.queue_append(coverage(6, 1), sums(1, 1.0, 1));
+            before.await.unwrap().unwrap();
+            compacted.await.unwrap().unwrap();
+            after.await.unwrap().unwrap();
+        });
+        drop(writer);
+        let (_, r) = Journal::open(&dir, header("0"), 8, 8, &tiles, false).unwrap();
+        let r = r.unwrap();
+        assert_eq!(
+            r.covered.len(),
+            66,
+            "64 batches of pass 0 and two of pass 1"
+        );
+        assert_eq!(r.covered.get(&BatchId { tile: 5, pass: 1 }), Some(&2));
+        assert_eq!(r.covered.get(&BatchId { tile: 6, pass: 1 }), Some(&2));
+        assert_eq!(r.film.pixels[5].count, 2);
+        assert_eq!(r.film.pixels[6].count, 2);
+        assert_eq!(r.film.pixels[7].count, 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
