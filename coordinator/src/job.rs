@@ -17,8 +17,9 @@ use std::collections::{HashMap, HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
 use tessera_worker::Film;
+use tessera_worker::PixelSum;
 use tessera_worker::integrator::PathStats;
-use tessera_worker::wire::{SumsError, decode_sums};
+use tessera_worker::wire::{SumsError, decode_sums_into};
 
 use crate::plan::{BatchId, Plan};
 
@@ -106,6 +107,8 @@ pub struct JobState {
     events: Vec<String>,
     /// Samples of the whole job (every pixel × spp), fixed by the plan.
     total_samples: u64,
+    /// One batch's decoded sums, reused from submission to submission.
+    scratch: Vec<PixelSum>,
 }
 
 impl JobState {
@@ -143,6 +146,7 @@ impl JobState {
             stats: PathStats::default(),
             events: Vec::new(),
             total_samples: plan_total,
+            scratch: Vec::new(),
         }
     }
 
@@ -387,11 +391,15 @@ impl JobState {
         }
         let tile = self.plan.tiles[batch.tile as usize];
         let count = self.plan.batch_range(batch).len() as u64;
-        let decoded = decode_sums(sums, tile.pixel_count(), count).map_err(|e| {
+        let mut decoded = std::mem::take(&mut self.scratch);
+        let result = decode_sums_into(sums, tile.pixel_count(), count, &mut decoded);
+        if let Err(e) = result {
+            self.scratch = decoded;
             self.counters.rejected += 1;
-            RequestError::BadSums(batch, e)
-        })?;
+            return Err(RequestError::BadSums(batch, e));
+        }
         self.film.add_tile(&tile, &decoded);
+        self.scratch = decoded;
         self.set_merged(batch);
         self.counters.merged += 1;
         self.counters.samples_merged += self.plan.batch_samples(batch);

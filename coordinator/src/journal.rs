@@ -173,16 +173,27 @@ fn frame_parts(kind: u8, parts: &[&[u8]], out: &mut Vec<u8>) {
     out.extend_from_slice(&h.finalize().to_le_bytes());
 }
 
-/// A batch record's payload: `tile, pass, begin, end` (u32 each) then the sums.
-fn batch_frame(c: &Coverage, sums: &[u8], out: &mut Vec<u8>) {
-    let mut head = [0u8; 16];
+/// A batch record, whose payload is `tile, pass, begin, end` (u32 each) then the sums: the
+/// bytes before the sums (frame and the four numbers) and the check after them.
+fn batch_frame(c: &Coverage, sums: &[u8]) -> ([u8; FRAME + 16], [u8; CHECK]) {
+    let mut head = [0u8; FRAME + 16];
+    let len = 16 + sums.len() as u64;
+    head[..4].copy_from_slice(MAGIC);
+    head[4] = KIND_BATCH;
+    head[5..13].copy_from_slice(&len.to_le_bytes());
+    head[13..FRAME].copy_from_slice(&frame_check(KIND_BATCH, len));
     for (i, v) in [c.batch.tile, c.batch.pass, c.begin, c.end]
         .iter()
         .enumerate()
     {
-        head[i * 4..i * 4 + 4].copy_from_slice(&v.to_le_bytes());
+        head[FRAME + i * 4..FRAME + i * 4 + 4].copy_from_slice(&v.to_le_bytes());
     }
-    frame_parts(KIND_BATCH, &[&head, sums], out);
+    let mut h = crc32fast::Hasher::new();
+    h.update(&[KIND_BATCH]);
+    h.update(&len.to_le_bytes());
+    h.update(&head[FRAME..]);
+    h.update(sums);
+    (head, h.finalize().to_le_bytes())
 }
 
 fn snapshot_payload(film: &Film, covered: &[Coverage]) -> Vec<u8> {
@@ -476,17 +487,33 @@ impl Journal {
 
     /// Append batch records and make them durable (one `fdatasync` for all of them).
     pub fn append(&mut self, records: &[(Coverage, Vec<u8>)]) -> std::io::Result<()> {
-        let size = records
+        // Each record's frame head and check around its sums, written with gathering writes
+        // straight from the submissions' buffers (no copy of the sums).
+        let heads: Vec<([u8; FRAME + 16], [u8; CHECK])> = records
             .iter()
-            .map(|(_, sums)| FRAME + 16 + sums.len() + CHECK)
-            .sum();
-        let mut bytes = Vec::with_capacity(size);
-        for (c, sums) in records {
-            batch_frame(c, sums, &mut bytes);
+            .map(|(c, sums)| batch_frame(c, sums))
+            .collect();
+        let mut written = 0u64;
+        // IOV_MAX is 1024 on Linux: three slices a record.
+        for (heads, records) in heads.chunks(256).zip(records.chunks(256)) {
+            let mut slices: Vec<std::io::IoSlice> = Vec::with_capacity(records.len() * 3);
+            for ((head, check), (_, sums)) in heads.iter().zip(records) {
+                slices.push(std::io::IoSlice::new(head));
+                slices.push(std::io::IoSlice::new(sums));
+                slices.push(std::io::IoSlice::new(check));
+                written += (head.len() + sums.len() + check.len()) as u64;
+            }
+            let mut rest = &mut slices[..];
+            while !rest.is_empty() {
+                let n = self.file.write_vectored(rest)?;
+                if n == 0 {
+                    return Err(std::io::ErrorKind::WriteZero.into());
+                }
+                std::io::IoSlice::advance_slices(&mut rest, n);
+            }
         }
-        self.file.write_all(&bytes)?;
         self.file.sync_data()?;
-        self.bytes_since_compaction += bytes.len() as u64;
+        self.bytes_since_compaction += written;
         Ok(())
     }
 

@@ -120,6 +120,20 @@ fn consistent(p: &PixelSum) -> bool {
 /// room for the fixed-point rounding).
 pub fn decode_sums(bytes: &[u8], pixels: usize, count: u64) -> Result<Vec<PixelSum>, SumsError> {
     let mut out = Vec::with_capacity(pixels);
+    decode_sums_into(bytes, pixels, count, &mut out)?;
+    Ok(out)
+}
+
+/// [`decode_sums`] into `out` (cleared first), so a caller decoding many batches reuses one
+/// buffer. On an error `out` holds an unspecified prefix.
+pub fn decode_sums_into(
+    bytes: &[u8],
+    pixels: usize,
+    count: u64,
+    out: &mut Vec<PixelSum>,
+) -> Result<(), SumsError> {
+    out.clear();
+    out.reserve(pixels);
     let mut at = 0;
     for i in 0..pixels {
         let mut v = [0u128; 6];
@@ -147,7 +161,7 @@ pub fn decode_sums(bytes: &[u8], pixels: usize, count: u64) -> Result<Vec<PixelS
             pixels,
         });
     }
-    Ok(out)
+    Ok(())
 }
 
 #[cfg(test)]
