@@ -250,6 +250,11 @@ impl Coordinator for CoordinatorService {
             self.flush_events(&mut state);
             state.is_complete()
         };
+        if merged.iter().any(|m| *m) {
+            // The run loop may see the job complete now: what it does next (the final image and
+            // the journal's compaction) is queued behind these records, so nothing is lost.
+            self.merged.notify_one();
+        }
         // Acknowledge only once every merged batch is durable.
         for wait in durable {
             let result = wait
@@ -262,9 +267,6 @@ impl Coordinator for CoordinatorService {
                     "the coordinator cannot persist results: {e}"
                 )));
             }
-        }
-        if merged.iter().any(|m| *m) {
-            self.merged.notify_one();
         }
         if let Some(status) = refused {
             return Err(status);
