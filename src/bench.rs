@@ -163,7 +163,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
 /// drifts by several percent within seconds, so every run of a farm way sits between two runs
 /// of the plain renderer and is compared with their mean; `rounds` rounds time every way once
 /// each in a rotating order. Reported: each way's median change, and its best run against the
-/// best plain run.
+/// best of the plain runs just before its runs.
 fn farm_overhead(args: &BenchArgs) -> Result<()> {
     use std::sync::Arc;
 
@@ -229,10 +229,11 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
         )?;
         Ok(summary.seconds)
     };
-    let mut best_plain = f64::INFINITY;
+    // Per way: its best run, and the best of the plain runs just before its runs (as many
+    // plain runs as its own, so neither side has more chances of a lucky run).
     let mut best = [f64::INFINITY; 3];
+    let mut best_plain = [f64::INFINITY; 3];
     let mut before = plain_run()?;
-    best_plain = best_plain.min(before);
     println!(
         "{:<42} {:>7.2} s {:>7.3} Msamples/s",
         "plain in-process renderer",
@@ -246,7 +247,7 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
             let seconds = way_run(k)?;
             let after = plain_run()?;
             best[k] = best[k].min(seconds);
-            best_plain = best_plain.min(after);
+            best_plain[k] = best_plain[k].min(before);
             let plain_rate = samples / ((before + after) / 2.0) / 1e6;
             let rate = samples / seconds / 1e6;
             let change = (rate / plain_rate - 1.0) * 100.0;
@@ -267,19 +268,19 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
     let identical = farm == std::fs::read(dir.join("embedded.exr"))?
         && farm == std::fs::read(dir.join("unjournaled.exr"))?;
     // Two summaries that a slow spell of the machine cannot bias much: the median of the
-    // bracketed changes, and the best run of each way against the best plain run (noise only
-    // ever adds time).
+    // bracketed changes, and the best run of each way against the best of as many plain runs
+    // (noise only ever adds time).
     println!(
         "{:<36} {:>8} {:>9}   bracketed changes, sorted",
         "change against the plain renderer", "median", "best/best"
     );
-    for ((way, c), b) in WAYS.iter().zip(&mut changes).zip(best) {
+    for (((way, c), b), p) in WAYS.iter().zip(&mut changes).zip(best).zip(best_plain) {
         c.sort_by(f64::total_cmp);
         let list: Vec<String> = c.iter().map(|v| format!("{v:+.1}")).collect();
         println!(
             "  {way:<34} {:>+7.1}% {:>+8.1}%   {} %",
             median(c),
-            (best_plain / b - 1.0) * 100.0,
+            (p / b - 1.0) * 100.0,
             list.join(", ")
         );
     }
