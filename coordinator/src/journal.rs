@@ -131,14 +131,17 @@ pub enum JournalError {
     },
 }
 
-/// CRC-32 of the record's kind, length and payload: a check against torn writes and flipped
-/// bits (the journal is the user's own file, not a boundary against an attacker), and much
-/// cheaper than a cryptographic hash over every merged batch.
-fn checksum(kind: u8, payload: &[u8]) -> [u8; CHECK] {
+/// CRC-32 of the record's kind, length and payload (the concatenation of `parts`): a check
+/// against torn writes and flipped bits (the journal is the user's own file, not a boundary
+/// against an attacker), and much cheaper than a cryptographic hash over every merged batch.
+fn checksum(kind: u8, parts: &[&[u8]]) -> [u8; CHECK] {
+    let len = parts.iter().map(|p| p.len() as u64).sum::<u64>();
     let mut h = crc32fast::Hasher::new();
     h.update(&[kind]);
-    h.update(&(payload.len() as u64).to_le_bytes());
-    h.update(payload);
+    h.update(&len.to_le_bytes());
+    for p in parts {
+        h.update(p);
+    }
     h.finalize().to_le_bytes()
 }
 
@@ -152,48 +155,35 @@ fn frame_check(kind: u8, len: u64) -> [u8; 4] {
     h.finalize().to_le_bytes()
 }
 
-fn frame(kind: u8, payload: &[u8], out: &mut Vec<u8>) {
-    frame_parts(kind, &[payload], out);
+/// The bytes before a record's payload: magic, kind, length and the frame's check.
+fn frame_head(kind: u8, len: u64) -> [u8; FRAME] {
+    let mut head = [0u8; FRAME];
+    head[..4].copy_from_slice(MAGIC);
+    head[4] = kind;
+    head[5..13].copy_from_slice(&len.to_le_bytes());
+    head[13..].copy_from_slice(&frame_check(kind, len));
+    head
 }
 
-/// Frame a record whose payload is the concatenation of `parts`, without joining them first.
-fn frame_parts(kind: u8, parts: &[&[u8]], out: &mut Vec<u8>) {
-    let len = parts.iter().map(|p| p.len() as u64).sum::<u64>();
-    out.extend_from_slice(MAGIC);
-    out.push(kind);
-    out.extend_from_slice(&len.to_le_bytes());
-    out.extend_from_slice(&frame_check(kind, len));
-    let mut h = crc32fast::Hasher::new();
-    h.update(&[kind]);
-    h.update(&len.to_le_bytes());
-    for p in parts {
-        out.extend_from_slice(p);
-        h.update(p);
-    }
-    out.extend_from_slice(&h.finalize().to_le_bytes());
+fn frame(kind: u8, payload: &[u8], out: &mut Vec<u8>) {
+    out.extend_from_slice(&frame_head(kind, payload.len() as u64));
+    out.extend_from_slice(payload);
+    out.extend_from_slice(&checksum(kind, &[payload]));
 }
 
 /// A batch record, whose payload is `tile, pass, begin, end` (u32 each) then the sums: the
 /// bytes before the sums (frame and the four numbers) and the check after them.
 fn batch_frame(c: &Coverage, sums: &[u8]) -> ([u8; FRAME + 16], [u8; CHECK]) {
     let mut head = [0u8; FRAME + 16];
-    let len = 16 + sums.len() as u64;
-    head[..4].copy_from_slice(MAGIC);
-    head[4] = KIND_BATCH;
-    head[5..13].copy_from_slice(&len.to_le_bytes());
-    head[13..FRAME].copy_from_slice(&frame_check(KIND_BATCH, len));
+    head[..FRAME].copy_from_slice(&frame_head(KIND_BATCH, 16 + sums.len() as u64));
     for (i, v) in [c.batch.tile, c.batch.pass, c.begin, c.end]
         .iter()
         .enumerate()
     {
         head[FRAME + i * 4..FRAME + i * 4 + 4].copy_from_slice(&v.to_le_bytes());
     }
-    let mut h = crc32fast::Hasher::new();
-    h.update(&[KIND_BATCH]);
-    h.update(&len.to_le_bytes());
-    h.update(&head[FRAME..]);
-    h.update(sums);
-    (head, h.finalize().to_le_bytes())
+    let check = checksum(KIND_BATCH, &[&head[FRAME..], sums]);
+    (head, check)
 }
 
 fn snapshot_payload(film: &Film, covered: &[Coverage]) -> Vec<u8> {
@@ -340,7 +330,7 @@ impl Journal {
             }
             let total = total as usize;
             let payload = &rest[FRAME..FRAME + len as usize];
-            if rest[FRAME + len as usize..total] != checksum(kind, payload) {
+            if rest[FRAME + len as usize..total] != checksum(kind, &[payload]) {
                 if offset + total == bytes.len() {
                     warning = Some(torn("checksum mismatch"));
                     break;
