@@ -76,16 +76,7 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
             "{msg}"
         );
 
-        let joined = client
-            .join(JoinRequest {
-                protocol_version: PROTOCOL_VERSION,
-                worker_name: "rogue".into(),
-                threads: 1,
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        let id = joined.worker_id;
+        let id = join(&mut client, "rogue").await;
         let lease = client
             .lease(LeaseRequest {
                 worker_id: id.clone(),
@@ -168,16 +159,7 @@ fn a_duplicate_result_is_dropped_and_counted() {
     let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
     rt.block_on(async {
         let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
-        let id = client
-            .join(JoinRequest {
-                protocol_version: PROTOCOL_VERSION,
-                worker_name: "twice".into(),
-                threads: 1,
-            })
-            .await
-            .unwrap()
-            .into_inner()
-            .worker_id;
+        let id = join(&mut client, "twice").await;
         let settings = tessera_worker::RenderSettings {
             spp: 2,
             ..scene.settings
@@ -197,30 +179,9 @@ fn a_duplicate_result_is_dropped_and_counted() {
                 break;
             }
             for b in lease.batches {
-                let tile = tessera_worker::Tile {
-                    x: b.x,
-                    y: b.y,
-                    width: b.width,
-                    height: b.height,
-                };
-                let mut stats = Default::default();
-                let sums = tessera_worker::render::render_tile(
-                    &scene,
-                    &lights,
-                    &settings,
-                    &tile,
-                    b.sample_begin..b.sample_end,
-                    &mut stats,
-                );
-                let bytes = tessera_worker::wire::encode_sums(&sums);
                 let req = SubmitRequest {
                     worker_id: id.clone(),
-                    batches: vec![BatchSums {
-                        tile: b.tile,
-                        pass: b.pass,
-                        sums: bytes,
-                        stats: None,
-                    }],
+                    batches: vec![render_batch(&scene, &lights, &settings, &b)],
                 };
                 let first = client.submit(req.clone()).await.unwrap().into_inner();
                 assert_eq!(first.merged, [true]);
@@ -254,16 +215,7 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
     let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
     rt.block_on(async {
         let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
-        let id = client
-            .join(JoinRequest {
-                protocol_version: PROTOCOL_VERSION,
-                worker_name: "many".into(),
-                threads: 1,
-            })
-            .await
-            .unwrap()
-            .into_inner()
-            .worker_id;
+        let id = join(&mut client, "many").await;
         let settings = tessera_worker::RenderSettings {
             spp: 2,
             ..scene.settings
@@ -282,28 +234,7 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
         let good: Vec<BatchSums> = lease
             .batches
             .iter()
-            .map(|b| {
-                let tile = tessera_worker::Tile {
-                    x: b.x,
-                    y: b.y,
-                    width: b.width,
-                    height: b.height,
-                };
-                let sums = tessera_worker::render::render_tile(
-                    &scene,
-                    &lights,
-                    &settings,
-                    &tile,
-                    b.sample_begin..b.sample_end,
-                    &mut Default::default(),
-                );
-                BatchSums {
-                    tile: b.tile,
-                    pass: b.pass,
-                    sums: tessera_worker::wire::encode_sums(&sums),
-                    stats: None,
-                }
-            })
+            .map(|b| render_batch(&scene, &lights, &settings, b))
             .collect();
         let mut bad = good[1].clone();
         bad.sums.truncate(bad.sums.len() - 1);
@@ -351,4 +282,47 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
         std::fs::read(dir.path().join("farm.exr")).unwrap(),
         reference_render(dir.path(), "2")
     );
+}
+
+/// Join as a hand-driven worker of this build's protocol; its id.
+async fn join(client: &mut CoordinatorClient<tonic::transport::Channel>, name: &str) -> String {
+    client
+        .join(JoinRequest {
+            protocol_version: PROTOCOL_VERSION,
+            worker_name: name.into(),
+            threads: 1,
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id
+}
+
+/// The real sums of leased batch `b`, ready to submit.
+fn render_batch(
+    scene: &tessera_worker::Scene,
+    lights: &tessera_worker::light::LightSampler,
+    settings: &tessera_worker::RenderSettings,
+    b: &tessera_proto::Batch,
+) -> BatchSums {
+    let tile = tessera_worker::Tile {
+        x: b.x,
+        y: b.y,
+        width: b.width,
+        height: b.height,
+    };
+    let sums = tessera_worker::render::render_tile(
+        scene,
+        lights,
+        settings,
+        &tile,
+        b.sample_begin..b.sample_end,
+        &mut Default::default(),
+    );
+    BatchSums {
+        tile: b.tile,
+        pass: b.pass,
+        sums: tessera_worker::wire::encode_sums(&sums),
+        stats: None,
+    }
 }
