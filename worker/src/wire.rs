@@ -31,38 +31,36 @@ fn put(v: u128, out: &mut Vec<u8>) {
 }
 
 /// Read one value at `*at`, moving `*at` past it; `None` if the bytes end early or the header
-/// is impossible.
+/// is impossible (then `*at` is just past the header).
 #[inline]
 fn take(bytes: &[u8], at: &mut usize) -> Option<u128> {
-    // With 16 bytes to spare after the header, one unaligned load and a mask read any value.
-    if let Some(window) = bytes.get(*at..*at + 17) {
-        let header = window[0];
-        let (low, high) = ((header >> 4) as u32, (header & 15) as u32);
-        if low > high {
-            *at += 1;
-            return (header == ZERO).then_some(0);
-        }
-        let len = high - low + 1;
-        let loaded = u128::from_le_bytes(window[1..].try_into().expect("16 bytes"));
-        let kept = if len == 16 {
-            loaded
-        } else {
-            loaded & ((1u128 << (8 * len)) - 1)
-        };
-        *at += 1 + len as usize;
-        return Some(kept << (8 * low));
-    }
-    let header = *bytes.get(*at)?;
-    let (low, high) = ((header >> 4) as usize, (header & 15) as usize);
+    let rest = bytes.get(*at..)?;
+    let header = *rest.first()?;
+    let (low, high) = ((header >> 4) as u32, (header & 15) as u32);
     *at += 1;
     if low > high {
         return (header == ZERO).then_some(0);
     }
-    let value = bytes.get(*at..*at + high - low + 1)?;
-    *at += value.len();
-    let mut le = [0u8; 16];
-    le[low..=high].copy_from_slice(value);
-    Some(u128::from_le_bytes(le))
+    let len = (high - low + 1) as usize;
+    if rest.len() < 1 + len {
+        return None;
+    }
+    // One unaligned load of the 16 bytes after the header (zero-padded near the end), masked.
+    let loaded = match rest.get(1..17) {
+        Some(window) => u128::from_le_bytes(window.try_into().expect("16 bytes")),
+        None => {
+            let mut le = [0u8; 16];
+            le[..rest.len() - 1].copy_from_slice(&rest[1..]);
+            u128::from_le_bytes(le)
+        }
+    };
+    let kept = if len == 16 {
+        loaded
+    } else {
+        loaded & ((1u128 << (8 * len)) - 1)
+    };
+    *at += len;
+    Some(kept << (8 * low))
 }
 
 /// Encode sums (all with the same count) for the wire.
