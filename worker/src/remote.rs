@@ -507,9 +507,8 @@ impl Session {
         let mut next_lease = Instant::now();
         let mut submits: tokio::task::JoinSet<(String, Result<bool, tonic::Status>)> =
             tokio::task::JoinSet::new();
-        // Finished batches not yet sent, their bytes, and when the first of them finished.
+        // Finished batches not yet sent, and when the first of them finished.
         let mut pending: Vec<BatchSums> = Vec::new();
-        let mut pending_bytes = 0usize;
         let mut pending_since = Instant::now();
         let mut heartbeat = tokio::time::interval(HEARTBEAT);
         heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
@@ -550,11 +549,10 @@ impl Session {
             let send_now = !pending.is_empty()
                 && (in_flight == 0
                     || pending.len() >= MAX_BATCHES_PER_SUBMIT
-                    || pending_bytes >= SUBMIT_BYTES_TARGET
+                    || pending.iter().map(|b| b.sums.len()).sum::<usize>() >= SUBMIT_BYTES_TARGET
                     || pending_since.elapsed() >= SUBMIT_DELAY);
             if send_now && submits.len() < MAX_SUBMITS_IN_FLIGHT {
                 let batches = std::mem::take(&mut pending);
-                pending_bytes = 0;
                 let what = describe(&batches);
                 let request = SubmitRequest {
                     worker_id: self.worker_id.clone(),
@@ -594,7 +592,6 @@ impl Session {
                     if pending.is_empty() {
                         pending_since = Instant::now();
                     }
-                    pending_bytes += sums.len();
                     pending.push(BatchSums {
                         tile: result.batch.tile,
                         pass: result.batch.pass,
