@@ -433,10 +433,11 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
         StopReason::Interrupted => "interrupted",
     };
     eprintln!(
-        "worker done ({why}): {} batches, {:.2} Msamples in {:.1} s",
+        "worker done ({why}): {} batches, {:.2} Msamples in {:.1} s, render threads busy {:.1} %",
         summary.batches,
         summary.samples as f64 / 1e6,
-        summary.seconds
+        summary.seconds,
+        100.0 * summary.busy(threads)
     );
     Ok(())
 }

@@ -114,6 +114,7 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
                         .lease(LeaseRequest {
                             worker_id: id.clone(),
                             samples_per_second: 100.0,
+                            batches_in_hand: 0,
                         })
                         .await?
                         .into_inner();

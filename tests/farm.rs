@@ -81,6 +81,7 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
             .lease(LeaseRequest {
                 worker_id: id.clone(),
                 samples_per_second: 0.0,
+                batches_in_hand: 0,
             })
             .await
             .unwrap()
@@ -171,6 +172,7 @@ fn a_duplicate_result_is_dropped_and_counted() {
                 .lease(LeaseRequest {
                     worker_id: id.clone(),
                     samples_per_second: 1e9,
+                    batches_in_hand: 0,
                 })
                 .await
                 .unwrap()
@@ -226,6 +228,7 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
             .lease(LeaseRequest {
                 worker_id: id.clone(),
                 samples_per_second: 1e9,
+                batches_in_hand: 0,
             })
             .await
             .unwrap()

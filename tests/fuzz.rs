@@ -201,7 +201,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
     let mut state = JobState::new(plan, Film::new(16, 8), &HashSet::new());
     let now = Instant::now();
     let ids: Vec<String> = (0..3)
-        .map(|i| state.join(&format!("w{i}"), "127.0.0.1:1", now).unwrap())
+        .map(|i| state.join(&format!("w{i}"), "127.0.0.1:1", 1, now).unwrap())
         .collect();
     let sums = tessera_worker::wire::encode_sums(&[tessera_worker::film::PixelSum::default(); 16]);
     let seeds: Vec<(u8, Vec<u8>)> = vec![
@@ -227,6 +227,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
             LeaseRequest {
                 worker_id: ids[0].clone(),
                 samples_per_second: 1000.0,
+                batches_in_hand: 3,
             }
             .encode_to_vec(),
         ),
@@ -278,7 +279,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
         let result = catch_unwind(AssertUnwindSafe(|| match kind {
             0 => {
                 if let Ok(m) = JoinRequest::decode(bytes.as_slice()) {
-                    let _ = state.join(&m.worker_name, "127.0.0.1:2", t);
+                    let _ = state.join(&m.worker_name, "127.0.0.1:2", m.threads, t);
                 }
             }
             1 => {
@@ -288,7 +289,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
             }
             2 => {
                 if let Ok(m) = LeaseRequest::decode(bytes.as_slice()) {
-                    let _ = state.lease(&m.worker_id, m.samples_per_second, t);
+                    let _ = state.lease(&m.worker_id, m.samples_per_second, m.batches_in_hand, t);
                 }
             }
             3 => {

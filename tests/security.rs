@@ -70,6 +70,7 @@ fn rogue_clients_merge_nothing_and_are_logged() {
                 LeaseRequest {
                     worker_id: id.clone(),
                     samples_per_second: 0.0,
+                    batches_in_hand: 0,
                 },
                 "s3cret",
             ))

@@ -7,8 +7,9 @@
 //! - A lease lives while its worker does: every call from the worker (heartbeats above all)
 //!   extends it; a worker silent for [`WORKER_TIMEOUT`] is lost and its leases go back to the
 //!   front of the queue.
-//! - Near the end, an idle worker may get a duplicate of an outstanding batch (a backup task);
-//!   the first result wins. Results are deterministic, so the duplicate is harmless.
+//! - Near the end, a worker about to run out of work (no more batches in hand than threads)
+//!   may get a duplicate of an outstanding batch (a backup task); the first result wins.
+//!   Results are deterministic, so the duplicate is harmless.
 //! - A result is merged once; a late or duplicate one is dropped and counted. A result from a
 //!   worker that never held the batch, or with bad sums, is rejected and never merged.
 //! - Sums are integers, so merging in arrival order gives the same bits as any other order.
@@ -54,6 +55,8 @@ struct Worker {
     /// Batches this worker holds a lease on.
     leased: HashSet<BatchId>,
     samples_per_second: f64,
+    /// Render threads, as the worker said when it joined (at least 1).
+    threads: u32,
     told_done: bool,
 }
 
@@ -242,6 +245,7 @@ impl JobState {
         &mut self,
         name: &str,
         address: &str,
+        threads: u32,
         now: Instant,
     ) -> Result<String, RequestError> {
         if self.workers.len() >= crate::MAX_WORKERS {
@@ -260,6 +264,7 @@ impl JobState {
                 last_seen: now,
                 leased: HashSet::new(),
                 samples_per_second: 0.0,
+                threads: threads.max(1),
                 told_done: false,
             },
         );
@@ -284,11 +289,13 @@ impl JobState {
     }
 
     /// Hand `worker` about [`LEASE_TARGET`] of work at `samples_per_second` (its own measure;
-    /// with none yet, one batch per thread it said it has... or 2 batches).
+    /// with none yet, 2 batches). With the queue empty, a worker with no more than its threads'
+    /// worth of `in_hand` unfinished batches gets backups; a busier one gets nothing yet.
     pub fn lease(
         &mut self,
         worker: &str,
         samples_per_second: f64,
+        in_hand: u32,
         now: Instant,
     ) -> Result<LeaseOutcome, RequestError> {
         let done = self.is_complete();
@@ -304,6 +311,7 @@ impl JobState {
             w.samples_per_second = samples_per_second;
         }
         let budget = w.samples_per_second * LEASE_TARGET.as_secs_f64();
+        let about_to_idle = in_hand <= w.threads;
         let mut batches = Vec::new();
         let mut samples = 0.0;
         while batches.len() < MAX_LEASE_BATCHES && (batches.len() < 2 || samples < budget) {
@@ -313,7 +321,7 @@ impl JobState {
             samples += self.plan.batch_samples(b) as f64;
             batches.push(b);
         }
-        if batches.is_empty() {
+        if batches.is_empty() && about_to_idle {
             batches = self.backups_for(worker, 2);
             self.counters.backups_issued += batches.len() as u64;
         }
@@ -517,8 +525,8 @@ mod tests {
     fn batches_go_out_pass_major_and_merge_once() {
         let mut s = state();
         let t = Instant::now();
-        let w = s.join("a", "127.0.0.1:1", t).unwrap();
-        let lease = s.lease(&w, 0.0, t).unwrap();
+        let w = s.join("a", "127.0.0.1:1", 1, t).unwrap();
+        let lease = s.lease(&w, 0.0, 0, t).unwrap();
         assert_eq!(
             lease.batches,
             vec![BatchId { tile: 0, pass: 0 }, BatchId { tile: 1, pass: 0 }]
@@ -573,13 +581,13 @@ mod tests {
     fn a_silent_worker_loses_its_leases_to_the_front_of_the_queue() {
         let mut s = state();
         let t = Instant::now();
-        let a = s.join("a", "x", t).unwrap();
-        let b = s.join("b", "y", t).unwrap();
-        let lease_a = s.lease(&a, 0.0, t).unwrap();
+        let a = s.join("a", "x", 1, t).unwrap();
+        let b = s.join("b", "y", 1, t).unwrap();
+        let lease_a = s.lease(&a, 0.0, 0, t).unwrap();
         s.heartbeat(&b, t + WORKER_TIMEOUT).unwrap();
         s.expire(t + WORKER_TIMEOUT + Duration::from_millis(1));
         assert!(s.take_events().iter().any(|e| e.contains("lost")));
-        let lease_b = s.lease(&b, 0.0, t + WORKER_TIMEOUT).unwrap();
+        let lease_b = s.lease(&b, 0.0, 0, t + WORKER_TIMEOUT).unwrap();
         assert_eq!(
             lease_b.batches, lease_a.batches,
             "expired batches come first, in order"
@@ -596,11 +604,11 @@ mod tests {
     fn an_idle_worker_gets_a_backup_and_the_first_result_wins() {
         let mut s = JobState::new(Plan::new(4, 4, 4, 2, 2), Film::new(4, 4), &HashSet::new());
         let t = Instant::now();
-        let slow = s.join("slow", "x", t).unwrap();
-        let fast = s.join("fast", "y", t).unwrap();
-        let only = s.lease(&slow, 0.0, t).unwrap().batches;
+        let slow = s.join("slow", "x", 1, t).unwrap();
+        let fast = s.join("fast", "y", 1, t).unwrap();
+        let only = s.lease(&slow, 0.0, 0, t).unwrap().batches;
         assert_eq!(only.len(), 1);
-        let backup = s.lease(&fast, 0.0, t).unwrap().batches;
+        let backup = s.lease(&fast, 0.0, 0, t).unwrap().batches;
         assert_eq!(backup, only);
         assert_eq!(s.counters().backups_issued, 1);
         let bytes = sums(&s, only[0], 2.0);
@@ -613,7 +621,7 @@ mod tests {
             Ok(SubmitOutcome::Duplicate)
         );
         assert!(s.is_complete());
-        assert!(s.lease(&slow, 0.0, t).unwrap().job_done);
+        assert!(s.lease(&slow, 0.0, 0, t).unwrap().job_done);
     }
 
     #[test]
@@ -625,20 +633,45 @@ mod tests {
             &HashSet::new(),
         );
         let t = Instant::now();
-        let slow = s.join("slow", "x", t).unwrap();
-        let fast = s.join("fast", "y", t).unwrap();
-        let held = s.lease(&slow, 1e9, t).unwrap().batches;
+        let slow = s.join("slow", "x", 1, t).unwrap();
+        let fast = s.join("fast", "y", 1, t).unwrap();
+        let held = s.lease(&slow, 1e9, 0, t).unwrap().batches;
         assert_eq!(held.len(), 16);
-        let first = s.lease(&fast, 0.0, t).unwrap().batches;
+        let first = s.lease(&fast, 0.0, 0, t).unwrap().batches;
         assert_eq!(first, vec![held[15], held[14]]);
-        let next = s.lease(&fast, 0.0, t).unwrap().batches;
+        let next = s.lease(&fast, 0.0, 0, t).unwrap().batches;
         assert_eq!(next, vec![held[13], held[12]]);
         // A batch the fast worker delivers leaves the pool of candidates for good.
         let bytes = sums(&s, held[15], 1.0);
         s.submit(&fast, held[15], &bytes, PathStats::default(), t)
             .unwrap();
-        let later = s.lease(&fast, 0.0, t).unwrap().batches;
+        let later = s.lease(&fast, 0.0, 0, t).unwrap().batches;
         assert_eq!(later, vec![held[11], held[10]]);
+    }
+
+    #[test]
+    fn only_a_worker_about_to_run_out_gets_backups() {
+        let mut s = JobState::new(
+            Plan::new(16, 16, 4, 2, 2),
+            Film::new(16, 16),
+            &HashSet::new(),
+        );
+        let t = Instant::now();
+        let slow = s.join("slow", "x", 1, t).unwrap();
+        let fast = s.join("fast", "y", 2, t).unwrap();
+        let held = s.lease(&slow, 1e9, 0, t).unwrap().batches;
+        assert_eq!(held.len(), 16);
+        // Three batches in hand on two threads: both threads have work after this one.
+        let busy = s.lease(&fast, 0.0, 3, t).unwrap();
+        assert!(busy.batches.is_empty() && !busy.job_done);
+        assert_eq!(s.counters().backups_issued, 0);
+        // Two in hand on two threads: a thread runs out after these.
+        let backups = s.lease(&fast, 0.0, 2, t).unwrap().batches;
+        assert_eq!(backups, vec![held[15], held[14]]);
+        // A worker that joined saying 0 threads counts as one.
+        let zero = s.join("zero", "z", 0, t).unwrap();
+        assert!(s.lease(&zero, 0.0, 2, t).unwrap().batches.is_empty());
+        assert_eq!(s.lease(&zero, 0.0, 1, t).unwrap().batches.len(), 2);
     }
 
     #[test]
@@ -649,8 +682,8 @@ mod tests {
             &HashSet::new(),
         );
         let t = Instant::now();
-        let w = s.join("a", "x", t).unwrap();
+        let w = s.join("a", "x", 1, t).unwrap();
         // 16 samples a batch; 1,600 samples/s × 1.5 s = 2,400 samples = 150 batches.
-        assert_eq!(s.lease(&w, 1600.0, t).unwrap().batches.len(), 150);
+        assert_eq!(s.lease(&w, 1600.0, 0, t).unwrap().batches.len(), 150);
     }
 }

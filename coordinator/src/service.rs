@@ -84,7 +84,7 @@ impl Coordinator for CoordinatorService {
             r.worker_name.as_str()
         };
         let worker_id = state
-            .join(name, &address, Instant::now())
+            .join(name, &address, r.threads, Instant::now())
             .map_err(|e| Status::resource_exhausted(e.to_string()))?;
         self.flush_events(&mut state);
         Ok(Response::new(JoinReply {
@@ -133,7 +133,12 @@ impl Coordinator for CoordinatorService {
         let r = request.into_inner();
         let mut state = self.state.lock().expect("state lock");
         let outcome = state
-            .lease(&r.worker_id, r.samples_per_second, Instant::now())
+            .lease(
+                &r.worker_id,
+                r.samples_per_second,
+                r.batches_in_hand,
+                Instant::now(),
+            )
             .map_err(|e| self.status(e, &address))?;
         let plan = state.plan();
         let batches = outcome

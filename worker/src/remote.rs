@@ -108,7 +108,38 @@ pub struct WorkerSummary {
     pub reason: StopReason,
     pub batches: u64,
     pub samples: u64,
+    /// Seconds since the worker started.
     pub seconds: f64,
+    /// Seconds the render threads spent rendering, summed over threads.
+    pub render_seconds: f64,
+}
+
+impl WorkerSummary {
+    /// The share of the render threads' time spent rendering (the rest waited for work, for
+    /// the scene or for the coordinator).
+    pub fn busy(&self, threads: usize) -> f64 {
+        self.render_seconds / (self.seconds * threads.max(1) as f64).max(1e-9)
+    }
+}
+
+/// What a worker rendered, over all its sessions.
+#[derive(Debug, Clone, Copy, Default)]
+struct Totals {
+    batches: u64,
+    samples: u64,
+    render_seconds: f64,
+}
+
+impl Totals {
+    fn summary(self, reason: StopReason, start: Instant) -> WorkerSummary {
+        WorkerSummary {
+            reason,
+            batches: self.batches,
+            samples: self.samples,
+            seconds: start.elapsed().as_secs_f64(),
+            render_seconds: self.render_seconds,
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -262,16 +293,11 @@ pub async fn run(
         scenes.insert(hash.to_vec(), scene.clone());
     }
     let mut backoff = Backoff::new();
-    let mut totals = (0u64, 0u64);
+    let mut totals = Totals::default();
     let mut failures = 0u32;
     loop {
         if *interrupts.borrow() > 0 {
-            return Ok(WorkerSummary {
-                reason: StopReason::Interrupted,
-                batches: totals.0,
-                samples: totals.1,
-                seconds: start.elapsed().as_secs_f64(),
-            });
+            return Ok(totals.summary(StopReason::Interrupted, start));
         }
         let attempt = async {
             let mut client = connect(&config.coordinator, &token, config.ca.as_deref()).await?;
@@ -356,20 +382,10 @@ pub async fn run(
         };
         match session.run(&mut interrupts, &mut totals).await {
             SessionEnd::Done => {
-                return Ok(WorkerSummary {
-                    reason: StopReason::JobDone,
-                    batches: totals.0,
-                    samples: totals.1,
-                    seconds: start.elapsed().as_secs_f64(),
-                });
+                return Ok(totals.summary(StopReason::JobDone, start));
             }
             SessionEnd::Interrupted => {
-                return Ok(WorkerSummary {
-                    reason: StopReason::Interrupted,
-                    batches: totals.0,
-                    samples: totals.1,
-                    seconds: start.elapsed().as_secs_f64(),
-                });
+                return Ok(totals.summary(StopReason::Interrupted, start));
             }
             SessionEnd::Lost(e) => {
                 log(&format!("lost the coordinator: {e}; reconnecting"));
@@ -494,7 +510,7 @@ impl Session {
     async fn run(
         mut self,
         interrupts: &mut watch::Receiver<u32>,
-        totals: &mut (u64, u64),
+        totals: &mut Totals,
     ) -> SessionEnd {
         let (tx, mut rx) = mpsc::unbounded_channel::<BatchResult>();
         let mut in_flight: usize = 0;
@@ -523,6 +539,7 @@ impl Session {
                 let request = LeaseRequest {
                     worker_id: self.worker_id.clone(),
                     samples_per_second: throughput.rate(),
+                    batches_in_hand: in_flight as u32,
                 };
                 let reply = match self.client.lease(request).await {
                     Ok(r) => r.into_inner(),
@@ -578,6 +595,9 @@ impl Session {
                 Some(result) = rx.recv() => {
                     in_flight -= 1;
                     in_flight_samples -= result.samples;
+                    // With fewer in hand the coordinator may have backups for us now: an empty
+                    // reply's wait ends when a batch does.
+                    next_lease = next_lease.min(Instant::now());
                     let (sums, stats) = match result.sums {
                         Ok(x) => x,
                         Err(panic) => {
@@ -587,8 +607,9 @@ impl Session {
                         }
                     };
                     throughput.record(result.samples, result.seconds);
-                    totals.0 += 1;
-                    totals.1 += result.samples;
+                    totals.batches += 1;
+                    totals.samples += result.samples;
+                    totals.render_seconds += result.seconds;
                     if pending.is_empty() {
                         pending_since = Instant::now();
                     }
