@@ -271,15 +271,17 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
     // bracketed changes, and the best run of each way against the best of as many plain runs
     // (noise only ever adds time).
     println!(
-        "{:<36} {:>8} {:>9}   bracketed changes, sorted",
-        "change against the plain renderer", "median", "best/best"
+        "{:<36} {:>8} {:>14} {:>9}   bracketed changes, sorted",
+        "change against the plain renderer", "median", "mean ± s.e.", "best/best"
     );
     for (((way, c), b), p) in WAYS.iter().zip(&mut changes).zip(best).zip(best_plain) {
         c.sort_by(f64::total_cmp);
         let list: Vec<String> = c.iter().map(|v| format!("{v:+.1}")).collect();
+        let (mean, se) = mean_and_standard_error(c);
         println!(
-            "  {way:<34} {:>+7.1}% {:>+8.1}%   {} %",
+            "  {way:<34} {:>+7.1}% {:>+7.1} ± {se:.1}% {:>+8.1}%   {} %",
             median(c),
+            mean,
             (p / b - 1.0) * 100.0,
             list.join(", ")
         );
@@ -380,6 +382,18 @@ fn farm_processes(
     }
 }
 
+/// The mean of the values and its standard error (the sample deviation over √n; 0 for one
+/// value).
+fn mean_and_standard_error(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    if values.len() < 2 {
+        return (mean, 0.0);
+    }
+    let variance = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (variance / n).sqrt())
+}
+
 /// The median of sorted values (the mean of the middle two for an even count).
 fn median(sorted: &[f64]) -> f64 {
     let n = sorted.len();
@@ -387,5 +401,20 @@ fn median(sorted: &[f64]) -> f64 {
         sorted[n / 2]
     } else {
         (sorted[n / 2 - 1] + sorted[n / 2]) / 2.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_and_standard_error_of_a_few_values() {
+        let (mean, se) = mean_and_standard_error(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(mean, 2.5);
+        // Sample variance 5/3, over n = 4.
+        assert!((se - (5.0f64 / 3.0 / 4.0).sqrt()).abs() < 1e-12);
+        assert_eq!(mean_and_standard_error(&[7.0]), (7.0, 0.0));
+        assert_eq!(median(&[1.0, 2.0, 3.0, 10.0]), 2.5);
     }
 }
