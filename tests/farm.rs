@@ -86,7 +86,7 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
             .await
             .unwrap()
             .into_inner();
-        let b = lease.batches[0];
+        let (b, b1) = (lease.batches[0], lease.batches[1]);
         let pixels = (b.width * b.height) as usize;
         let submit = |sums: Vec<u8>, tile: u32, pass: u32| SubmitRequest {
             worker_id: id.clone(),
@@ -104,18 +104,38 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
             .await
             .unwrap_err();
         assert_eq!(wrong_size.code(), tonic::Code::InvalidArgument);
+        assert!(
+            wrong_size.message().contains("sums end or break"),
+            "{}",
+            wrong_size.message()
+        );
+        // The refused batch went back to the queue: its sender no longer holds it.
+        let again = client
+            .submit(submit(zeros.clone(), b.tile, b.pass))
+            .await
+            .unwrap_err();
+        assert!(
+            again.message().contains("never leased"),
+            "{}",
+            again.message()
+        );
         // A positive sum with a zero sum of squares.
         let mut impossible = vec![PixelSum::default(); pixels];
         impossible[0].sum[0] = 1 << 70;
-        impossible[0].count = (b.sample_end - b.sample_begin) as u64;
-        let forged = tessera_worker::wire::encode_sums(&impossible);
-        assert_eq!(
-            client
-                .submit(submit(forged, b.tile, b.pass))
-                .await
-                .unwrap_err()
-                .code(),
-            tonic::Code::InvalidArgument
+        impossible[0].count = (b1.sample_end - b1.sample_begin) as u64;
+        let forged = client
+            .submit(submit(
+                tessera_worker::wire::encode_sums(&impossible),
+                b1.tile,
+                b1.pass,
+            ))
+            .await
+            .unwrap_err();
+        assert_eq!(forged.code(), tonic::Code::InvalidArgument);
+        assert!(
+            forged.message().contains("impossible"),
+            "{}",
+            forged.message()
         );
         let never = client
             .submit(submit(zeros.clone(), b.tile, b.pass + 1))
@@ -133,7 +153,8 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
             .unwrap_err();
         assert_eq!(missing.code(), tonic::Code::InvalidArgument);
     });
-    // A real worker finishes the job; the rogue's leases expire. Then check the image.
+    // A real worker finishes the job, the refused batches (back in the queue) included. Then
+    // check the image.
     let w = worker(dir.path(), &url, "2");
     c.wait_for("rejected a request from 127.0.0.1", Duration::from_secs(5));
     let (ok, log) = c.wait(Duration::from_secs(120));
@@ -256,6 +277,17 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
             "{}",
             refused.message()
         );
+        // The refused batch went back to the queue: the only one left to lease.
+        let again = client
+            .lease(LeaseRequest {
+                worker_id: id.clone(),
+                samples_per_second: 1e9,
+                batches_in_hand: 0,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(again.batches, vec![lease.batches[1]]);
         // The two good ones were merged all the same; the rest completes the job (in calls of
         // 8 batches, under the coordinator's message limit, as a worker keeps them).
         let mut merged = Vec::new();

@@ -11,7 +11,8 @@
 //!   may get a duplicate of an outstanding batch (a backup task); the first result wins.
 //!   Results are deterministic, so the duplicate is harmless.
 //! - A result is merged once; a late or duplicate one is dropped and counted. A result from a
-//!   worker that never held the batch, or with bad sums, is rejected and never merged.
+//!   worker that never held the batch, or with bad sums, is rejected and never merged; a batch
+//!   whose sums were bad goes back to the front of the queue.
 //! - Sums are integers, so merging in arrival order gives the same bits as any other order.
 
 use std::collections::{HashMap, HashSet, VecDeque};
@@ -404,6 +405,7 @@ impl JobState {
         if let Err(e) = result {
             self.scratch = decoded;
             self.counters.rejected += 1;
+            self.withdraw(worker, batch);
             return Err(RequestError::BadSums(batch, e));
         }
         self.film.add_tile(&tile, &decoded);
@@ -427,6 +429,27 @@ impl JobState {
             }
         }
         Ok(SubmitOutcome::Merged)
+    }
+
+    /// `worker` delivered bad sums for `batch`: it no longer holds the batch, which goes back to
+    /// the front of the queue unless another worker holds it, so a faulty worker cannot keep a
+    /// batch from being done by heartbeating. Leasing it again is allowed.
+    fn withdraw(&mut self, worker: &str, batch: BatchId) {
+        if let Some(w) = self.workers.get_mut(worker) {
+            w.leased.remove(&batch);
+        }
+        if let Some(held) = self.ever_held.get_mut(&batch) {
+            held.retain(|h| h != worker);
+            if held.is_empty() {
+                self.ever_held.remove(&batch);
+            }
+        }
+        if self.release(worker, &HashSet::from([batch])) > 0 {
+            self.events.push(format!(
+                "batch (tile {}, pass {}) is back in the queue after {worker}'s bad result",
+                batch.tile, batch.pass
+            ));
+        }
     }
 
     /// The worker leaves: its leases go back to the queue.
@@ -560,6 +583,19 @@ mod tests {
             s.submit(&w, b1, &bytes[1..], PathStats::default(), t),
             Err(RequestError::BadSums(..))
         ));
+        // A batch refused for bad sums goes back to the queue, first in line; its sender no
+        // longer holds it.
+        assert!(
+            s.take_events()
+                .iter()
+                .any(|e| e.contains("back in the queue"))
+        );
+        assert_eq!(
+            s.submit(&w, b1, &bytes, PathStats::default(), t),
+            Err(RequestError::NotLeased(b1))
+        );
+        let other = s.join("b", "127.0.0.1:2", 1, t).unwrap();
+        assert_eq!(s.lease(&other, 0.0, 0, t).unwrap().batches[0], b1);
         assert!(matches!(
             s.submit("nobody", b1, &bytes, PathStats::default(), t),
             Err(RequestError::UnknownWorker(_))
