@@ -77,15 +77,7 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
         );
 
         let id = join(&mut client, "rogue").await;
-        let lease = client
-            .lease(LeaseRequest {
-                worker_id: id.clone(),
-                samples_per_second: 0.0,
-                batches_in_hand: 0,
-            })
-            .await
-            .unwrap()
-            .into_inner();
+        let lease = ask_lease(&mut client, &id, 0.0).await;
         let (b, b1) = (lease.batches[0], lease.batches[1]);
         let pixels = (b.width * b.height) as usize;
         let submit = |sums: Vec<u8>, tile: u32, pass: u32| SubmitRequest {
@@ -189,15 +181,7 @@ fn a_duplicate_result_is_dropped_and_counted() {
         let lights =
             tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
         loop {
-            let lease = client
-                .lease(LeaseRequest {
-                    worker_id: id.clone(),
-                    samples_per_second: 1e9,
-                    batches_in_hand: 0,
-                })
-                .await
-                .unwrap()
-                .into_inner();
+            let lease = ask_lease(&mut client, &id, 1e9).await;
             if lease.job_done || lease.batches.is_empty() {
                 break;
             }
@@ -245,15 +229,7 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
         };
         let lights =
             tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
-        let lease = client
-            .lease(LeaseRequest {
-                worker_id: id.clone(),
-                samples_per_second: 1e9,
-                batches_in_hand: 0,
-            })
-            .await
-            .unwrap()
-            .into_inner();
+        let lease = ask_lease(&mut client, &id, 1e9).await;
         assert_eq!(lease.batches.len(), 32, "16 tiles × 2 passes in one lease");
         let good: Vec<BatchSums> = lease
             .batches
@@ -278,15 +254,7 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
             refused.message()
         );
         // The refused batch went back to the queue: the only one left to lease.
-        let again = client
-            .lease(LeaseRequest {
-                worker_id: id.clone(),
-                samples_per_second: 1e9,
-                batches_in_hand: 0,
-            })
-            .await
-            .unwrap()
-            .into_inner();
+        let again = ask_lease(&mut client, &id, 1e9).await;
         assert_eq!(again.batches, vec![lease.batches[1]]);
         // The two good ones were merged all the same; the rest completes the job (in calls of
         // 8 batches, under the coordinator's message limit, as a worker keeps them).
@@ -331,6 +299,23 @@ async fn join(client: &mut CoordinatorClient<tonic::transport::Channel>, name: &
         .unwrap()
         .into_inner()
         .worker_id
+}
+
+/// Lease as the hand-driven worker `id`, claiming `samples_per_second` and nothing in hand.
+async fn ask_lease(
+    client: &mut CoordinatorClient<tonic::transport::Channel>,
+    id: &str,
+    samples_per_second: f64,
+) -> tessera_proto::LeaseReply {
+    client
+        .lease(LeaseRequest {
+            worker_id: id.to_string(),
+            samples_per_second,
+            batches_in_hand: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner()
 }
 
 /// The real sums of leased batch `b`, ready to submit.

@@ -660,19 +660,25 @@ mod tests {
         assert!(s.lease(&slow, 0.0, 0, t).unwrap().job_done);
     }
 
-    #[test]
-    fn backups_start_from_the_batches_their_holder_reaches_last() {
-        // 16 tiles of 1 pass; the slow worker takes them all in one lease.
+    /// 16 tiles of 1 pass, a slow worker holding them all in one lease, and an idle fast worker
+    /// of `fast_threads` threads: (state, slow, fast, the slow one's batches), at `t`.
+    fn slow_holds_all(fast_threads: u32, t: Instant) -> (JobState, String, String, Vec<BatchId>) {
         let mut s = JobState::new(
             Plan::new(16, 16, 4, 2, 2),
             Film::new(16, 16),
             &HashSet::new(),
         );
-        let t = Instant::now();
         let slow = s.join("slow", "x", 1, t).unwrap();
-        let fast = s.join("fast", "y", 1, t).unwrap();
+        let fast = s.join("fast", "y", fast_threads, t).unwrap();
         let held = s.lease(&slow, 1e9, 0, t).unwrap().batches;
         assert_eq!(held.len(), 16);
+        (s, slow, fast, held)
+    }
+
+    #[test]
+    fn backups_start_from_the_batches_their_holder_reaches_last() {
+        let t = Instant::now();
+        let (mut s, _, fast, held) = slow_holds_all(1, t);
         let first = s.lease(&fast, 0.0, 0, t).unwrap().batches;
         assert_eq!(first, vec![held[15], held[14]]);
         let next = s.lease(&fast, 0.0, 0, t).unwrap().batches;
@@ -687,16 +693,8 @@ mod tests {
 
     #[test]
     fn only_a_worker_about_to_run_out_gets_backups() {
-        let mut s = JobState::new(
-            Plan::new(16, 16, 4, 2, 2),
-            Film::new(16, 16),
-            &HashSet::new(),
-        );
         let t = Instant::now();
-        let slow = s.join("slow", "x", 1, t).unwrap();
-        let fast = s.join("fast", "y", 2, t).unwrap();
-        let held = s.lease(&slow, 1e9, 0, t).unwrap().batches;
-        assert_eq!(held.len(), 16);
+        let (mut s, _, fast, held) = slow_holds_all(2, t);
         // Three batches in hand on two threads: both threads have work after this one.
         let busy = s.lease(&fast, 0.0, 3, t).unwrap();
         assert!(busy.batches.is_empty() && !busy.job_done);
