@@ -170,16 +170,10 @@ fn a_duplicate_result_is_dropped_and_counted() {
         &["--spp", "2", "--batch-spp", "1", "--tile", "64"],
     );
     let rt = tokio::runtime::Runtime::new().unwrap();
-    let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
+    let renderer = HandRenderer::cornell_box(2);
     rt.block_on(async {
         let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
         let id = join(&mut client, "twice").await;
-        let settings = tessera_worker::RenderSettings {
-            spp: 2,
-            ..scene.settings
-        };
-        let lights =
-            tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
         loop {
             let lease = ask_lease(&mut client, &id, 1e9).await;
             if lease.job_done || lease.batches.is_empty() {
@@ -188,7 +182,7 @@ fn a_duplicate_result_is_dropped_and_counted() {
             for b in lease.batches {
                 let req = SubmitRequest {
                     worker_id: id.clone(),
-                    batches: vec![render_batch(&scene, &lights, &settings, &b)],
+                    batches: vec![renderer.render(&b)],
                 };
                 let first = client.submit(req.clone()).await.unwrap().into_inner();
                 assert_eq!(first.merged, [true]);
@@ -219,23 +213,13 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
         &["--spp", "2", "--batch-spp", "1", "--tile", "64"],
     );
     let rt = tokio::runtime::Runtime::new().unwrap();
-    let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
+    let renderer = HandRenderer::cornell_box(2);
     rt.block_on(async {
         let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
         let id = join(&mut client, "many").await;
-        let settings = tessera_worker::RenderSettings {
-            spp: 2,
-            ..scene.settings
-        };
-        let lights =
-            tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
         let lease = ask_lease(&mut client, &id, 1e9).await;
         assert_eq!(lease.batches.len(), 32, "16 tiles × 2 passes in one lease");
-        let good: Vec<BatchSums> = lease
-            .batches
-            .iter()
-            .map(|b| render_batch(&scene, &lights, &settings, b))
-            .collect();
+        let good: Vec<BatchSums> = lease.batches.iter().map(|b| renderer.render(b)).collect();
         let mut bad = good[1].clone();
         bad.sums.truncate(bad.sums.len() - 1);
         let refused = client
@@ -318,31 +302,50 @@ async fn ask_lease(
         .into_inner()
 }
 
-/// The real sums of leased batch `b`, ready to submit.
-fn render_batch(
-    scene: &tessera_worker::Scene,
-    lights: &tessera_worker::light::LightSampler,
-    settings: &tessera_worker::RenderSettings,
-    b: &tessera_proto::Batch,
-) -> BatchSums {
-    let tile = tessera_worker::Tile {
-        x: b.x,
-        y: b.y,
-        width: b.width,
-        height: b.height,
-    };
-    let sums = tessera_worker::render::render_tile(
-        scene,
-        lights,
-        settings,
-        &tile,
-        b.sample_begin..b.sample_end,
-        &mut Default::default(),
-    );
-    BatchSums {
-        tile: b.tile,
-        pass: b.pass,
-        sums: tessera_worker::wire::encode_sums(&sums),
-        stats: None,
+/// Renders leased batches in the test, as a worker would: the Cornell box at `spp`.
+struct HandRenderer {
+    scene: tessera_worker::Scene,
+    settings: tessera_worker::RenderSettings,
+    lights: tessera_worker::light::LightSampler,
+}
+
+impl HandRenderer {
+    fn cornell_box(spp: u32) -> HandRenderer {
+        let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
+        let settings = tessera_worker::RenderSettings {
+            spp,
+            ..scene.settings
+        };
+        let lights =
+            tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
+        HandRenderer {
+            scene,
+            settings,
+            lights,
+        }
+    }
+
+    /// The real sums of leased batch `b`, ready to submit.
+    fn render(&self, b: &tessera_proto::Batch) -> BatchSums {
+        let tile = tessera_worker::Tile {
+            x: b.x,
+            y: b.y,
+            width: b.width,
+            height: b.height,
+        };
+        let sums = tessera_worker::render::render_tile(
+            &self.scene,
+            &self.lights,
+            &self.settings,
+            &tile,
+            b.sample_begin..b.sample_end,
+            &mut Default::default(),
+        );
+        BatchSums {
+            tile: b.tile,
+            pass: b.pass,
+            sums: tessera_worker::wire::encode_sums(&sums),
+            stats: None,
+        }
     }
 }
