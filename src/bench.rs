@@ -9,9 +9,9 @@ use std::time::Instant;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use tessera_worker::bvh::{Bvh, BvhPreset};
-use tessera_worker::render::directly_visible_emitter_mask;
-use tessera_worker::{SamplerKind, exr_io};
+use tessera_job::{SamplerKind, exr};
+use tessera_render::bvh::BvhPreset;
+use tessera_render::render::directly_visible_emitter_mask;
 
 use crate::metrics::compare;
 use crate::{SettingsArgs, load_scene, render_with_progress, thread_pool};
@@ -54,7 +54,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let reference = match &args.reference {
         Some(p) => {
-            let r = exr_io::read_rgb(p)?;
+            let r = exr::read_rgb(p)?;
             if (r.width, r.height) != (scene.width as usize, scene.height as usize) {
                 bail!(
                     "{}: the reference is {}x{}, the scene {}x{}",
@@ -75,7 +75,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         scene.name,
         scene.width,
         scene.height,
-        scene.triangles.len(),
+        scene.triangle_count(),
         scene.emitters.len(),
         pool.current_num_threads(),
         base.light_sampler.name(),
@@ -108,7 +108,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         None => vec![SamplerKind::Independent, SamplerKind::Sobol],
     };
     for sampler in samplers {
-        let settings = tessera_worker::RenderSettings { sampler, ..base };
+        let settings = tessera_job::RenderSettings { sampler, ..base };
         let (film, stats, secs) = render_with_progress(&scene, &settings, &pool, true);
         let paths = stats.paths.max(1) as f64;
         let mut line = format!(
@@ -138,14 +138,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     if args.bvh_presets {
         println!("{:<8} {:>10} {:>9}", "bvh", "build_ms", "Mrays/s");
-        let settings = tessera_worker::RenderSettings { spp: 16, ..base };
+        let settings = tessera_job::RenderSettings { spp: 16, ..base };
         for (name, preset) in [
             ("fast", BvhPreset::Fast),
             ("medium", BvhPreset::Medium),
             ("slow", BvhPreset::Slow),
         ] {
             let start = Instant::now();
-            scene.bvh = Bvh::build(&scene.triangles, preset);
+            scene.rebuild_bvh(preset);
             let build = start.elapsed().as_secs_f64() * 1e3;
             let (_, stats, secs) = render_with_progress(&scene, &settings, &pool, false);
             println!(
@@ -178,8 +178,8 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
     );
     let samples = scene.pixel_count() as f64 * settings.spp as f64;
     let plan = crate::farm::PlanArgs {
-        tile: tessera_coordinator::DEFAULT_TILE,
-        batch_spp: tessera_coordinator::DEFAULT_BATCH_SPP,
+        tile: tessera_job::DEFAULT_TILE,
+        batch_spp: tessera_job::DEFAULT_BATCH_SPP,
     };
     let dir = std::env::temp_dir().join(format!("tessera-bench-farm-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
@@ -295,7 +295,7 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
 /// the job to `output`; returns the coordinator's own render time.
 fn farm_processes(
     args: &BenchArgs,
-    settings: &tessera_worker::RenderSettings,
+    settings: &tessera_job::RenderSettings,
     threads: usize,
     output: &std::path::Path,
 ) -> Result<f64> {

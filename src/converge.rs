@@ -12,10 +12,11 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use tessera_worker::exr_io::{self, RgbImage};
-use tessera_worker::render::directly_visible_emitter_mask;
-use tessera_worker::{LightSamplerKind, RenderSettings, SamplerKind};
+use tessera_job::exr::{self, RgbImage};
+use tessera_job::{LightSamplerKind, RenderSettings, SamplerKind};
+use tessera_render::render::directly_visible_emitter_mask;
 
+use crate::SettingsArgs;
 use crate::farm::{PlanArgs, StateArgs, render_embedded};
 use crate::metrics::compare;
 
@@ -52,11 +53,11 @@ pub struct ConvergeArgs {
 }
 
 #[derive(Clone, Debug)]
+/// A named choice of settings (the command line's override form: what it sets overrides the
+/// scene's settings).
 struct Variant {
     name: String,
-    light_sampler: LightSamplerKind,
-    sampler: SamplerKind,
-    max_depth: Option<u32>,
+    settings: SettingsArgs,
 }
 
 fn parse_variants(list: &str) -> Result<Vec<Variant>> {
@@ -66,10 +67,12 @@ fn parse_variants(list: &str) -> Result<Vec<Variant>> {
             let [l, s, d] = parts[..] else {
                 bail!("variant {v:?}: expected LIGHT/SAMPLER/DEPTH, e.g. power/sobol/rr");
             };
-            let light_sampler = LightSamplerKind::parse(l)
-                .with_context(|| format!("variant {v:?}: unknown light sampler {l:?}"))?;
-            let sampler = SamplerKind::parse(s)
-                .with_context(|| format!("variant {v:?}: unknown sampler {s:?}"))?;
+            let light_sampler = l
+                .parse::<LightSamplerKind>()
+                .map_err(|e| anyhow::anyhow!("variant {v:?}: {e}"))?;
+            let sampler = s
+                .parse::<SamplerKind>()
+                .map_err(|e| anyhow::anyhow!("variant {v:?}: {e}"))?;
             let max_depth = match d {
                 "rr" => None,
                 n => Some(
@@ -81,9 +84,12 @@ fn parse_variants(list: &str) -> Result<Vec<Variant>> {
             };
             Ok(Variant {
                 name: v.trim().to_string(),
-                light_sampler,
-                sampler,
-                max_depth,
+                settings: SettingsArgs {
+                    light_sampler: Some(light_sampler),
+                    sampler: Some(sampler),
+                    max_depth,
+                    ..SettingsArgs::default()
+                },
             })
         })
         .collect()
@@ -140,8 +146,8 @@ fn figures(
 
 fn render_once(
     args: &ConvergeArgs,
-    bundle: &tessera_worker::Bundle,
-    scene: &Arc<tessera_worker::Scene>,
+    bundle: &tessera_job::Bundle,
+    scene: &Arc<tessera_render::Scene>,
     settings: RenderSettings,
     out: &Path,
 ) -> Result<(f64, RgbImage)> {
@@ -150,8 +156,8 @@ fn render_once(
         |n| n as usize,
     );
     let plan = PlanArgs {
-        tile: tessera_coordinator::DEFAULT_TILE,
-        batch_spp: tessera_coordinator::DEFAULT_BATCH_SPP,
+        tile: tessera_job::DEFAULT_TILE,
+        batch_spp: tessera_job::DEFAULT_BATCH_SPP,
     };
     let state = StateArgs {
         state: None,
@@ -172,7 +178,7 @@ fn render_once(
     if !summary.complete {
         bail!("interrupted");
     }
-    Ok((summary.seconds, exr_io::read_rgb(out)?))
+    Ok((summary.seconds, exr::read_rgb(out)?))
 }
 
 pub fn run(args: ConvergeArgs) -> Result<()> {
@@ -187,7 +193,7 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
     };
     let scratch = args.output.join(".render.exr");
     let (reference, reference_note) = match (&args.reference, args.reference_spp) {
-        (Some(p), _) => (exr_io::read_rgb(p)?, format!("reference {}", p.display())),
+        (Some(p), _) => (exr::read_rgb(p)?, format!("reference {}", p.display())),
         (None, Some(spp)) => {
             eprintln!("rendering our own reference at {spp} spp (power/sobol/rr)...");
             let s = RenderSettings {
@@ -200,7 +206,7 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
             let path = args.output.join("reference.exr");
             render_once(&args, &bundle, &scene, s, &path)?;
             (
-                exr_io::read_rgb(&path)?,
+                exr::read_rgb(&path)?,
                 format!(
                     "reference: our own {spp}-spp render ({}): the errors show variance, not bias",
                     path.display()
@@ -251,13 +257,12 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
             if spent > 0.0 && (spent + 2.0 * last > args.budget_secs || spp > (1 << 20)) {
                 break;
             }
-            let settings = RenderSettings {
+            // `rr` (no depth) means unbounded, whatever the scene file says.
+            let settings = v.settings.apply(RenderSettings {
                 spp,
-                light_sampler: v.light_sampler,
-                sampler: v.sampler,
-                max_depth: v.max_depth,
+                max_depth: None,
                 ..base
-            };
+            });
             let (seconds, image) = render_once(&args, &bundle, &scene, settings, &scratch)?;
             let row = Row {
                 variant: v.name.clone(),
@@ -312,7 +317,7 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
             r.nolight.efficiency
         );
     }
-    exr_io::write_atomically(&csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
+    exr::write_atomically(&csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
     let png = args.output.join("converge.png");
     crate::plot::rmse_against_seconds(
         &png,
@@ -349,7 +354,7 @@ mod tests {
     fn variants_parse_and_bad_ones_are_named() {
         let v = parse_variants("power/sobol/rr, uniform/independent/8").unwrap();
         assert_eq!(v.len(), 2);
-        assert_eq!(v[1].max_depth, Some(8));
+        assert_eq!(v[1].settings.max_depth, Some(8));
         assert!(
             parse_variants("power/sobol")
                 .unwrap_err()

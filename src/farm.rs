@@ -9,9 +9,11 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use tessera_coordinator::{DEFAULT_BATCH_SPP, DEFAULT_TILE, JobConfig, JobSummary, Reporter};
-use tessera_worker::remote::{self, StopReason, WorkerConfig};
-use tessera_worker::{Bundle, RenderSettings, Scene};
+use tessera_coordinator::{JobConfig, JobSummary, Reporter};
+use tessera_job::{Bundle, RenderSettings};
+use tessera_job::{DEFAULT_BATCH_SPP, DEFAULT_TILE};
+use tessera_render::Scene;
+use tessera_worker::{StopReason, WorkerConfig};
 use tokio::sync::watch;
 
 use crate::SettingsArgs;
@@ -308,7 +310,7 @@ pub fn render_embedded(
             interrupted(),
         ));
         let log_to = reporter.clone();
-        let worker = tokio::spawn(remote::run(
+        let worker = tokio::spawn(tessera_worker::run(
             WorkerConfig {
                 coordinator: url,
                 threads,
@@ -426,7 +428,7 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
                 None => None,
             },
         };
-        Ok::<_, anyhow::Error>(remote::run(config, interrupts()).await?)
+        Ok::<_, anyhow::Error>(tessera_worker::run(config, interrupts()).await?)
     })?;
     let why = match summary.reason {
         StopReason::JobDone => "the job is complete",

@@ -104,6 +104,7 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
                         protocol_version: PROTOCOL_VERSION,
                         worker_name: format!("load{i}"),
                         threads: 1,
+                        estimator_version: tessera_job::ESTIMATOR_VERSION,
                     })
                     .await?
                     .into_inner()
@@ -196,27 +197,26 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
 struct RenderedSums {
     full: Vec<u8>,
     tile: u32,
-    scene: tessera_worker::Scene,
+    scene: tessera_render::Scene,
     edges: std::sync::Mutex<std::collections::HashMap<(u32, u32), Vec<u8>>>,
 }
 
 impl RenderedSums {
-    fn render(scene: &tessera_worker::Scene, width: u32, height: u32) -> Vec<u8> {
+    fn render(scene: &tessera_render::Scene, width: u32, height: u32) -> Vec<u8> {
         let settings = scene.settings;
-        let lights =
-            tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
+        let lights = tessera_render::LightSamplers::new(settings.light_sampler, &scene.emitters);
         // From the middle of the image, where the pixels see lit walls.
         let (width, height) = (width.min(scene.width), height.min(scene.height));
-        let tile = tessera_worker::film::Tile {
+        let tile = tessera_job::Tile {
             x: (scene.width - width) / 2,
             y: (scene.height - height) / 2,
             width,
             height,
         };
-        let mut stats = tessera_worker::integrator::PathStats::default();
+        let mut stats = tessera_job::PathStats::default();
         let sums =
-            tessera_worker::render::render_tile(scene, &lights, &settings, &tile, 0..1, &mut stats);
-        tessera_worker::wire::encode_sums(&sums)
+            tessera_render::render::render_tile(scene, &lights, &settings, &tile, 0..1, &mut stats);
+        tessera_job::sums::encode_sums(&sums)
     }
 
     fn for_tile(&self, width: u32, height: u32) -> Vec<u8> {

@@ -13,9 +13,12 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use tessera_worker::integrator::PathStats;
-use tessera_worker::render::{DEFAULT_TILE, render_film};
-use tessera_worker::{Bundle, Film, LightSamplerKind, RenderSettings, SamplerKind, Scene};
+use tessera_job::DEFAULT_TILE;
+use tessera_job::PathStats;
+use tessera_job::settings::MAX_SPP;
+use tessera_job::{Bundle, Film, LightSamplerKind, RenderSettings, SamplerKind};
+use tessera_render::Scene;
+use tessera_render::render::render_film;
 
 #[derive(Parser)]
 #[command(
@@ -47,17 +50,17 @@ enum Command {
 /// Settings that change the estimate; each overrides the scene file's `[render]` value.
 #[derive(Args, Clone, Debug, Default)]
 pub struct SettingsArgs {
-    /// Samples per pixel.
-    #[arg(long)]
+    /// Samples per pixel, 1 ..= 2^31.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SPP as i64))]
     pub spp: Option<u32>,
     /// Seed of every sample stream.
     #[arg(long)]
     pub seed: Option<u64>,
     /// How direct lighting picks its one emitter: uniform | power | spatial.
-    #[arg(long, value_parser = parse_light_sampler)]
+    #[arg(long, value_parser = str::parse::<LightSamplerKind>)]
     pub light_sampler: Option<LightSamplerKind>,
     /// Sample streams: sobol (Owen-scrambled, the default) | independent.
-    #[arg(long, value_parser = parse_sampler)]
+    #[arg(long, value_parser = str::parse::<SamplerKind>)]
     pub sampler: Option<SamplerKind>,
     /// Maximum path segments (1 = only directly visible emitters, 2 = direct lighting). Biased;
     /// absent = unbounded with Russian roulette.
@@ -104,21 +107,11 @@ struct RenderArgs {
     threads: Option<u32>,
 }
 
-fn parse_light_sampler(s: &str) -> Result<LightSamplerKind, String> {
-    LightSamplerKind::parse(s)
-        .ok_or_else(|| format!("unknown light sampler {s:?}; expected uniform | power | spatial"))
-}
-
-fn parse_sampler(s: &str) -> Result<SamplerKind, String> {
-    SamplerKind::parse(s)
-        .ok_or_else(|| format!("unknown sampler {s:?}; expected sobol | independent"))
-}
-
 /// Read a scene's bundle from a file, or the embedded default, and load it; print its warnings.
 pub fn load_bundle_and_scene(path: Option<&Path>) -> Result<(Bundle, Scene)> {
     let bundle = match path {
-        Some(p) => Bundle::from_path(p)?,
-        None => Bundle::embedded_default(),
+        Some(p) => tessera_scene::bundle::read(p)?,
+        None => tessera_scene::bundle::embedded_default(),
     };
     let scene = Scene::load(&bundle)?;
     for w in &scene.warnings {

@@ -119,7 +119,7 @@ pub fn rmse_against_seconds(path: &Path, title: &str, series: &[Series]) -> Resu
         }
         root.present().map_err(|e| anyhow!("{e}"))?;
     }
-    tessera_worker::exr_io::write_atomically(path, |out| {
+    tessera_job::exr::write_atomically(path, |out| {
         let mut encoder = png::Encoder::new(out, w, h);
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);

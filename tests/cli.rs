@@ -7,7 +7,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 use common::*;
-use tessera_worker::exr_io;
+use tessera_job::exr;
 
 fn tessera(dir: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_tessera"))
@@ -62,7 +62,7 @@ fn the_default_render_needs_no_flags() {
         "{}",
         stderr(&out)
     );
-    let image = exr_io::read_rgb(&dir.path().join("cornell-box.exr")).unwrap();
+    let image = exr::read_rgb(&dir.path().join("cornell-box.exr")).unwrap();
     assert_eq!((image.width, image.height), (256, 256));
     assert!(
         image
@@ -256,7 +256,7 @@ fn warnings_for_what_is_not_modelled_degenerate_or_dark() {
     let (dir, out) = render_scene(TOML, OBJ, &dark);
     assert!(out.status.success());
     assert!(stderr(&out).contains("no emitter"), "{}", stderr(&out));
-    let image = exr_io::read_rgb(&dir.path().join("out.exr")).unwrap();
+    let image = exr::read_rgb(&dir.path().join("out.exr")).unwrap();
     assert!(image.rgb.iter().flatten().all(|v| *v == 0.0));
 }
 
@@ -279,7 +279,7 @@ fn every_shipped_scene_renders_finite() {
             continue;
         }
         let scene = load(&path);
-        let settings = tessera_worker::RenderSettings {
+        let settings = tessera_job::RenderSettings {
             spp: 4,
             ..scene.settings
         };

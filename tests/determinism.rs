@@ -5,8 +5,8 @@ mod common;
 use std::process::Command;
 
 use common::*;
-use tessera_worker::render::render_film;
-use tessera_worker::{LightSamplerKind, RenderSettings, SamplerKind};
+use tessera_job::{LightSamplerKind, RenderSettings, SamplerKind};
+use tessera_render::render::render_film;
 
 #[test]
 fn sample_ranges_add_up_bit_for_bit() {

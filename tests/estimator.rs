@@ -6,8 +6,8 @@
 mod common;
 
 use common::*;
-use tessera_worker::exr_io;
-use tessera_worker::{LightSamplerKind, RenderSettings, SamplerKind};
+use tessera_job::exr;
+use tessera_job::{LightSamplerKind, RenderSettings, SamplerKind};
 
 /// Per-pixel tolerance: with a few thousand (pixel, channel) tests, |z| > 5 has probability
 /// below 1e-3 for a correct renderer.
@@ -150,7 +150,7 @@ fn three_lights(dir: &TempDir, width: u32, height: u32) -> std::path::PathBuf {
     ])
 }
 
-fn check_light_samplers_agree(scene: &tessera_worker::Scene, spp: u32) {
+fn check_light_samplers_agree(scene: &tessera_render::Scene, spp: u32) {
     let films: Vec<_> = [
         LightSamplerKind::Uniform,
         LightSamplerKind::Power,
@@ -240,7 +240,7 @@ fn russian_roulette_agrees_with_a_deep_fixed_depth() {
 #[test]
 fn cornell_box_matches_the_mitsuba_reference() {
     let reference =
-        exr_io::read_rgb(&repo().join("tests/data/cornell-box-mitsuba3-28672spp.exr")).unwrap();
+        exr::read_rgb(&repo().join("tests/data/cornell-box-mitsuba3-28672spp.exr")).unwrap();
     let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
     assert_eq!((reference.width, reference.height), (256, 256));
     let film = render(

@@ -6,9 +6,9 @@ mod common;
 use std::time::Duration;
 
 use common::*;
+use tessera_job::PixelSum;
 use tessera_proto::coordinator_client::CoordinatorClient;
 use tessera_proto::{BatchSums, JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
-use tessera_worker::film::PixelSum;
 
 #[test]
 fn three_workers_give_the_bytes_of_tessera_render() {
@@ -65,6 +65,7 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
                 protocol_version: PROTOCOL_VERSION + 1,
                 worker_name: "old".into(),
                 threads: 1,
+                estimator_version: tessera_job::ESTIMATOR_VERSION,
             })
             .await
             .unwrap_err();
@@ -89,7 +90,7 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
                 stats: None,
             }],
         };
-        let zeros = tessera_worker::wire::encode_sums(&vec![PixelSum::default(); pixels]);
+        let zeros = tessera_job::sums::encode_sums(&vec![PixelSum::default(); pixels]);
         // Malformed: wrong size; impossible sums; a batch never leased; one that does not exist.
         let wrong_size = client
             .submit(submit(vec![0u8; 5], b.tile, b.pass))
@@ -117,7 +118,7 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
         impossible[0].count = (b1.sample_end - b1.sample_begin) as u64;
         let forged = client
             .submit(submit(
-                tessera_worker::wire::encode_sums(&impossible),
+                tessera_job::sums::encode_sums(&impossible),
                 b1.tile,
                 b1.pass,
             ))
@@ -278,6 +279,7 @@ async fn join(client: &mut CoordinatorClient<tonic::transport::Channel>, name: &
             protocol_version: PROTOCOL_VERSION,
             worker_name: name.into(),
             threads: 1,
+            estimator_version: tessera_job::ESTIMATOR_VERSION,
         })
         .await
         .unwrap()
@@ -304,20 +306,19 @@ async fn ask_lease(
 
 /// Renders leased batches in the test, as a worker would: the Cornell box at `spp`.
 struct HandRenderer {
-    scene: tessera_worker::Scene,
-    settings: tessera_worker::RenderSettings,
-    lights: tessera_worker::light::LightSampler,
+    scene: tessera_render::Scene,
+    settings: tessera_job::RenderSettings,
+    lights: tessera_render::LightSamplers,
 }
 
 impl HandRenderer {
     fn cornell_box(spp: u32) -> HandRenderer {
         let scene = load(&repo().join("scenes/cornell-box/scene.toml"));
-        let settings = tessera_worker::RenderSettings {
+        let settings = tessera_job::RenderSettings {
             spp,
             ..scene.settings
         };
-        let lights =
-            tessera_worker::light::LightSampler::new(settings.light_sampler, &scene.emitters);
+        let lights = tessera_render::LightSamplers::new(settings.light_sampler, &scene.emitters);
         HandRenderer {
             scene,
             settings,
@@ -327,13 +328,13 @@ impl HandRenderer {
 
     /// The real sums of leased batch `b`, ready to submit.
     fn render(&self, b: &tessera_proto::Batch) -> BatchSums {
-        let tile = tessera_worker::Tile {
+        let tile = tessera_job::Tile {
             x: b.x,
             y: b.y,
             width: b.width,
             height: b.height,
         };
-        let sums = tessera_worker::render::render_tile(
+        let sums = tessera_render::render::render_tile(
             &self.scene,
             &self.lights,
             &self.settings,
@@ -344,7 +345,7 @@ impl HandRenderer {
         BatchSums {
             tile: b.tile,
             pass: b.pass,
-            sums: tessera_worker::wire::encode_sums(&sums),
+            sums: tessera_job::sums::encode_sums(&sums),
             stats: None,
         }
     }

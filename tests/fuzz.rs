@@ -16,10 +16,12 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use prost::Message;
-use tessera_coordinator::{BatchId, JobState, Plan};
-use tessera_worker::integrator::PathStats;
-use tessera_worker::light::LightSampler;
-use tessera_worker::{Bundle, Film, Scene, Tile};
+use tessera_coordinator::JobState;
+use tessera_job::PathStats;
+use tessera_job::{BatchId, Plan};
+use tessera_job::{Bundle, Film, Tile};
+use tessera_render::LightSamplers;
+use tessera_render::Scene;
 
 struct Rng(u64);
 impl Rng {
@@ -28,7 +30,7 @@ impl Rng {
             .0
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
-        tessera_worker::sampler::mix64(self.0)
+        tessera_render::sampler::mix64(self.0)
     }
     fn below(&mut self, n: usize) -> usize {
         (self.next() % n.max(1) as u64) as usize
@@ -125,13 +127,13 @@ fn budget() -> Duration {
 }
 
 fn seed_bundles() -> Vec<Bundle> {
-    let mut out = vec![Bundle::embedded_default()];
+    let mut out = vec![tessera_scene::bundle::embedded_default()];
     for s in [
         "scenes/three-lights/scene.toml",
         "scenes/hard/degenerate/scene.toml",
         "scenes/hard/dynamic-range/both.toml",
     ] {
-        out.push(Bundle::from_path(&repo().join(s)).unwrap());
+        out.push(tessera_scene::bundle::read(&repo().join(s)).unwrap());
     }
     out
 }
@@ -151,8 +153,8 @@ fn fuzz_the_scene_loader() {
         let outcome = catch_unwind(AssertUnwindSafe(|| {
             let scene = Scene::load(&bundle).ok()?;
             // A loaded scene renders one finite sample.
-            let lights = LightSampler::new(scene.settings.light_sampler, &scene.emitters);
-            let settings = tessera_worker::RenderSettings {
+            let lights = LightSamplers::new(scene.settings.light_sampler, &scene.emitters);
+            let settings = tessera_job::RenderSettings {
                 max_depth: Some(16),
                 ..scene.settings
             };
@@ -163,7 +165,7 @@ fn fuzz_the_scene_loader() {
                 height: 1,
             };
             let mut stats = PathStats::default();
-            let sums = tessera_worker::render::render_tile(
+            let sums = tessera_render::render::render_tile(
                 &scene,
                 &lights,
                 &settings,
@@ -203,7 +205,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
     let ids: Vec<String> = (0..3)
         .map(|i| state.join(&format!("w{i}"), "127.0.0.1:1", 1, now).unwrap())
         .collect();
-    let sums = tessera_worker::wire::encode_sums(&[tessera_worker::film::PixelSum::default(); 16]);
+    let sums = tessera_job::sums::encode_sums(&[tessera_job::PixelSum::default(); 16]);
     let seeds: Vec<(u8, Vec<u8>)> = vec![
         (
             0,
@@ -211,6 +213,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
                 protocol_version: PROTOCOL_VERSION,
                 worker_name: "x".into(),
                 threads: 2,
+                estimator_version: tessera_job::ESTIMATOR_VERSION,
             }
             .encode_to_vec(),
         ),

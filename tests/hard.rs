@@ -4,8 +4,9 @@
 mod common;
 
 use common::*;
-use tessera_worker::render::directly_visible_emitter_mask;
-use tessera_worker::{Film, LightSamplerKind, RenderSettings, SamplerKind, Scene};
+use tessera_job::{Film, LightSamplerKind, RenderSettings, SamplerKind};
+use tessera_render::Scene;
+use tessera_render::render::directly_visible_emitter_mask;
 
 const PIXEL_Z: f64 = 5.0;
 const MEAN_Z: f64 = 4.0;
@@ -233,7 +234,7 @@ fn furnace_with_albedo_0_99_is_unbiased() {
     let scene = hard("furnace-099/scene.toml");
     let expected = 1.0 / (1.0 - 0.99);
     let s = settings(2048, LightSamplerKind::Power);
-    let (film, stats) = tessera_worker::render::render_film(&scene, &s, 0..s.spp, 8, &|_| {});
+    let (film, stats) = tessera_render::render::render_film(&scene, &s, 0..s.spp, 8, &|_| {});
     assert_eq!(stats.non_finite, 0);
     let (mean, se) = image_mean(&film);
     let z = (mean[0] - expected) / se[0];

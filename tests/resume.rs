@@ -263,7 +263,7 @@ fn sigterm_writes_the_current_image_and_the_same_command_resumes() {
     let (ok, log) = r.wait(Duration::from_secs(30));
     assert!(!ok, "an interrupted render exits non-zero");
     assert!(log.contains("stopped: wrote the current image"), "{log}");
-    let partial = tessera_worker::exr_io::read_rgb(&dir.path().join("t.exr")).unwrap();
+    let partial = tessera_job::exr::read_rgb(&dir.path().join("t.exr")).unwrap();
     let counts = partial.samples.unwrap();
     assert!(
         counts.iter().any(|&n| n > 0) && counts.iter().any(|&n| n < 256),

@@ -6,10 +6,10 @@ mod common;
 use std::time::Duration;
 
 use common::*;
+use tessera_job::PixelSum;
+use tessera_job::sums::encode_sums;
 use tessera_proto::coordinator_client::CoordinatorClient;
 use tessera_proto::{BatchSums, JoinRequest, LeaseRequest, PROTOCOL_VERSION, SubmitRequest};
-use tessera_worker::film::PixelSum;
-use tessera_worker::wire::encode_sums;
 use tonic::Request;
 
 fn with_token<T>(message: T, token: &str) -> Request<T> {
@@ -24,6 +24,7 @@ fn join(name: &str) -> JoinRequest {
         protocol_version: PROTOCOL_VERSION,
         worker_name: name.into(),
         threads: 1,
+        estimator_version: tessera_job::ESTIMATOR_VERSION,
     }
 }
 

@@ -18,12 +18,12 @@
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
-use tessera_worker::Film;
-use tessera_worker::PixelSum;
-use tessera_worker::integrator::PathStats;
-use tessera_worker::wire::{SumsError, decode_sums_into};
+use tessera_job::Film;
+use tessera_job::PathStats;
+use tessera_job::PixelSum;
+use tessera_job::sums::{SumsError, decode_sums_into};
 
-use crate::plan::{BatchId, Plan};
+use tessera_job::{BatchId, Plan};
 
 /// How much work one lease aims to hold, at the worker's measured throughput.
 pub const LEASE_TARGET: Duration = Duration::from_millis(1500);
@@ -527,8 +527,8 @@ impl JobState {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tessera_worker::PixelSum;
-    use tessera_worker::wire::encode_sums;
+    use tessera_job::PixelSum;
+    use tessera_job::sums::encode_sums;
 
     fn state() -> JobState {
         let plan = Plan::new(8, 4, 4, 4, 2); // 2 tiles × 2 passes

@@ -29,10 +29,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
-use tessera_worker::film::{Film, PixelSum};
-use tessera_worker::wire::{decode_sums, encode_sums};
-
-use crate::plan::BatchId;
+use tessera_job::sums::{decode_sums, encode_sums};
+use tessera_job::{BatchId, Film, JobSpec, PixelSum, Tile};
 
 const MAGIC: &[u8; 4] = b"TSJ2";
 /// The magic of format 1 (plain 96-byte sums), which this build no longer reads.
@@ -50,6 +48,19 @@ pub const JOURNAL_FILE: &str = "journal";
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct JournalHeader {
     pub fields: Vec<(String, String)>,
+}
+
+impl From<&JobSpec> for JournalHeader {
+    /// The job's one identity ([`JobSpec::identity`]).
+    fn from(spec: &JobSpec) -> Self {
+        JournalHeader {
+            fields: spec
+                .identity()
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+        }
+    }
 }
 
 impl JournalHeader {
@@ -210,8 +221,6 @@ pub struct Journal {
     dir: PathBuf,
     file: File,
     header: JournalHeader,
-    /// Bytes written since the last compaction.
-    pub bytes_since_compaction: u64,
 }
 
 impl Journal {
@@ -233,7 +242,7 @@ impl Journal {
         header: JournalHeader,
         width: u32,
         height: u32,
-        tiles: &[tessera_worker::Tile],
+        tiles: &[Tile],
         fresh: bool,
     ) -> Result<(Journal, Option<Recovered>), JournalError> {
         std::fs::create_dir_all(dir).map_err(Self::io(dir))?;
@@ -253,7 +262,7 @@ impl Journal {
         if recovered.is_none() {
             let mut bytes = Vec::new();
             frame(KIND_HEADER, &header.encode(), &mut bytes);
-            tessera_worker::exr_io::write_atomically(&path, |w| w.write_all(&bytes))
+            tessera_job::exr::write_atomically(&path, |w| w.write_all(&bytes))
                 .map_err(Self::io(dir))?;
         }
         let file = OpenOptions::new()
@@ -265,7 +274,6 @@ impl Journal {
                 dir: dir.to_path_buf(),
                 file,
                 header,
-                bytes_since_compaction: 0,
             },
             recovered,
         ))
@@ -276,7 +284,7 @@ impl Journal {
         header: &JournalHeader,
         width: u32,
         height: u32,
-        tiles: &[tessera_worker::Tile],
+        tiles: &[Tile],
     ) -> Result<Recovered, JournalError> {
         let shown = path.display().to_string();
         let corrupt = |message: String| JournalError::Corrupt {
@@ -483,7 +491,6 @@ impl Journal {
             .iter()
             .map(|(c, sums)| batch_frame(c, sums))
             .collect();
-        let mut written = 0u64;
         // IOV_MAX is 1024 on Linux: three slices a record.
         for (heads, records) in heads.chunks(256).zip(records.chunks(256)) {
             let mut slices: Vec<std::io::IoSlice> = Vec::with_capacity(records.len() * 3);
@@ -491,7 +498,6 @@ impl Journal {
                 slices.push(std::io::IoSlice::new(head));
                 slices.push(std::io::IoSlice::new(sums));
                 slices.push(std::io::IoSlice::new(check));
-                written += (head.len() + sums.len() + check.len()) as u64;
             }
             let mut rest = &mut slices[..];
             while !rest.is_empty() {
@@ -503,7 +509,6 @@ impl Journal {
             }
         }
         self.file.sync_data()?;
-        self.bytes_since_compaction += written;
         Ok(())
     }
 
@@ -514,9 +519,8 @@ impl Journal {
         frame(KIND_HEADER, &self.header.encode(), &mut bytes);
         frame(KIND_SNAPSHOT, &snapshot_payload(film, covered), &mut bytes);
         let path = Self::path(&self.dir);
-        tessera_worker::exr_io::write_atomically(&path, |w| w.write_all(&bytes))?;
+        tessera_job::exr::write_atomically(&path, |w| w.write_all(&bytes))?;
         self.file = OpenOptions::new().append(true).open(&path)?;
-        self.bytes_since_compaction = 0;
         Ok(())
     }
 }
@@ -702,7 +706,7 @@ fn flush(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tessera_worker::film::plan_tiles;
+    use tessera_job::plan_tiles;
 
     fn header(seed: &str) -> JournalHeader {
         JournalHeader {

@@ -6,7 +6,6 @@
 
 pub mod job;
 pub mod journal;
-pub mod plan;
 mod service;
 
 use std::collections::HashSet;
@@ -15,23 +14,16 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use sha2::{Digest, Sha256};
+use tessera_job::plan::MAX_BATCHES;
+use tessera_job::{BatchId, Bundle, Film, JobSpec, PathStats, Plan, RenderSettings, exr};
+use tessera_proto::auth::TokenCheck;
 use tessera_proto::coordinator_server::CoordinatorServer;
-use tessera_worker::integrator::PathStats;
-use tessera_worker::{Bundle, Film, LightSamplerKind, RenderSettings, SamplerKind, exr_io};
 use tokio::net::TcpListener;
 use tonic::transport::server::TcpIncoming;
 
 pub use job::{JobCounters, JobState};
 use journal::{Journal, JournalWriter};
 pub use journal::{JournalError, JournalHeader};
-pub use plan::{BatchId, Plan};
-
-/// Default tile side and batch size (samples per pixel per batch).
-pub const DEFAULT_TILE: u32 = 32;
-pub const DEFAULT_BATCH_SPP: u32 = 16;
-/// The most batches a job may have (one bit each while it runs).
-pub const MAX_BATCHES: usize = 1 << 30;
 /// How long a finished job keeps answering so that workers learn it is done.
 const DONE_GRACE: Duration = Duration::from_secs(3);
 
@@ -65,13 +57,18 @@ pub struct JobConfig {
     pub tls: Option<(Vec<u8>, Vec<u8>)>,
 }
 
-/// Constant-time equality of two byte strings (no early exit on the first difference).
-pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    let mut diff = (a.len() ^ b.len()) as u8 | ((a.len() ^ b.len()) >> 8) as u8;
-    for i in 0..a.len().max(b.len()) {
-        diff |= a.get(i).copied().unwrap_or(0) ^ b.get(i).copied().unwrap_or(0xff);
+impl JobConfig {
+    /// The job's identity.
+    pub fn spec(&self) -> JobSpec {
+        JobSpec {
+            bundle_hash: self.bundle.content_hash(),
+            width: self.width,
+            height: self.height,
+            settings: self.settings,
+            tile_size: self.tile_size,
+            batch_spp: self.batch_spp,
+        }
     }
-    diff == 0
 }
 
 /// A fresh random token (128 bits from the OS, hex).
@@ -120,50 +117,13 @@ pub enum CoordinatorError {
     #[error("serving gRPC")]
     Transport(#[from] tonic::transport::Error),
     #[error(transparent)]
-    Output(#[from] exr_io::ExrError),
+    Output(#[from] exr::ExrError),
     #[error(transparent)]
     Io(#[from] std::io::Error),
     #[error(transparent)]
     Journal(#[from] JournalError),
     #[error("stopping: {0}")]
     Persistence(String),
-}
-
-/// The job's identity: a hash of the bundle and of every setting that changes pixels (the
-/// sample count excepted: more samples extend the same job).
-pub fn job_id(bundle_hash: &[u8; 32], settings: &RenderSettings) -> String {
-    let mut h = Sha256::new();
-    h.update(b"tessera-job-v1");
-    h.update(bundle_hash);
-    h.update(settings.seed.to_le_bytes());
-    h.update(settings.light_sampler.name().as_bytes());
-    h.update([0]);
-    h.update(settings.sampler.name().as_bytes());
-    h.update(settings.max_depth.unwrap_or(0).to_le_bytes());
-    h.finalize()
-        .iter()
-        .take(12)
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
-
-/// Settings as the wire spells them.
-pub fn settings_to_wire(s: &RenderSettings) -> tessera_proto::RenderSettings {
-    use tessera_proto::{LightSampler, Sampler};
-    tessera_proto::RenderSettings {
-        spp: s.spp,
-        seed: s.seed,
-        light_sampler: match s.light_sampler {
-            LightSamplerKind::Uniform => LightSampler::Uniform,
-            LightSamplerKind::Power => LightSampler::Power,
-            LightSamplerKind::Spatial => LightSampler::Spatial,
-        } as i32,
-        sampler: match s.sampler {
-            SamplerKind::Independent => Sampler::Independent,
-            SamplerKind::Sobol => Sampler::Sobol,
-        } as i32,
-        max_depth: s.max_depth.unwrap_or(0),
-    }
 }
 
 fn check(config: &JobConfig) -> Result<(), CoordinatorError> {
@@ -199,39 +159,11 @@ fn check(config: &JobConfig) -> Result<(), CoordinatorError> {
     Ok(())
 }
 
-/// The fields that identify a job's journal: everything that changes pixels (the sample count
-/// excepted: more samples extend a job) and the plan's shape.
-pub fn journal_header(config: &JobConfig, bundle_hash: &[u8; 32]) -> JournalHeader {
-    let s = &config.settings;
-    let hex: String = bundle_hash.iter().map(|b| format!("{b:02x}")).collect();
-    let fields = [
-        ("scene bundle (content hash)", hex),
-        ("width", config.width.to_string()),
-        ("height", config.height.to_string()),
-        ("seed", s.seed.to_string()),
-        ("light_sampler", s.light_sampler.name().to_string()),
-        ("sampler", s.sampler.name().to_string()),
-        (
-            "max_depth",
-            s.max_depth
-                .map_or("unbounded".to_string(), |d| d.to_string()),
-        ),
-        ("tile", config.tile_size.to_string()),
-        ("batch_spp", config.batch_spp.to_string()),
-    ];
-    JournalHeader {
-        fields: fields
-            .into_iter()
-            .map(|(k, v)| (k.to_string(), v))
-            .collect(),
-    }
-}
-
 /// Open the journal and rebuild the job from it: the film, merged batches, and partly covered
 /// ones (the old last pass of a job resumed with more samples).
 fn resume(
     config: &JobConfig,
-    bundle_hash: &[u8; 32],
+    spec: &JobSpec,
     plan: &mut Plan,
     reporter: &dyn Reporter,
 ) -> Result<(Option<Journal>, Film, HashSet<BatchId>), CoordinatorError> {
@@ -240,7 +172,7 @@ fn resume(
     let Some(dir) = &config.state_dir else {
         return Ok((None, film, merged));
     };
-    let header = journal_header(config, bundle_hash);
+    let header = JournalHeader::from(spec);
     let (journal, recovered) = Journal::open(
         dir,
         header,
@@ -292,7 +224,7 @@ async fn checkpoint(
         (film, compacted)
     };
     let output = output.to_path_buf();
-    tokio::task::spawn_blocking(move || exr_io::write_film(&output, &film))
+    tokio::task::spawn_blocking(move || exr::write_film(&output, &film))
         .await
         .map_err(|e| std::io::Error::other(e.to_string()))??;
     if let Some(wait) = compacted {
@@ -313,7 +245,8 @@ pub async fn run(
 ) -> Result<JobSummary, CoordinatorError> {
     check(&config)?;
     let start = Instant::now();
-    let bundle_hash = config.bundle.content_hash();
+    let spec = config.spec();
+    let bundle_hash = spec.bundle_hash;
     let mut plan = Plan::new(
         config.width,
         config.height,
@@ -321,19 +254,19 @@ pub async fn run(
         config.settings.spp,
         config.batch_spp,
     );
-    let (journal, film, merged_before) =
-        resume(&config, &bundle_hash, &mut plan, reporter.as_ref())?;
+    let (journal, film, merged_before) = resume(&config, &spec, &mut plan, reporter.as_ref())?;
     let resumed_batches = merged_before.len() as u64;
     let state = Arc::new(Mutex::new(JobState::new(plan, film, &merged_before)));
     let journal = journal.map(JournalWriter::start);
     let failure = Arc::new(Mutex::new(None::<String>));
     let merged = Arc::new(tokio::sync::Notify::new());
     let job = tessera_proto::Job {
-        job_id: job_id(&bundle_hash, &config.settings),
+        job_id: spec.id(),
         bundle_hash: bundle_hash.to_vec(),
-        settings: Some(settings_to_wire(&config.settings)),
+        settings: Some((&config.settings).into()),
         tile_size: config.tile_size,
         batch_spp: config.batch_spp,
+        estimator_version: tessera_job::ESTIMATOR_VERSION,
     };
     let max_message = (config.tile_size as usize).pow(2) * tessera_proto::MAX_SUM_BYTES_PER_PIXEL
         + tessera_proto::SUBMIT_BYTES_TARGET
@@ -351,23 +284,12 @@ pub async fn run(
     let server = CoordinatorServer::new(service)
         .max_decoding_message_size(max_message)
         .max_encoding_message_size(config.bundle.size() + (1 << 20));
-    let expected = config
-        .token
-        .clone()
-        .map(|t| format!("Bearer {t}").into_bytes());
+    let tokens = TokenCheck::new(config.token.as_deref());
     let auth_log = reporter.clone();
     let server = tonic::service::interceptor::InterceptedService::new(
         server,
         move |request: tonic::Request<()>| {
-            let Some(expected) = &expected else {
-                return Ok(request);
-            };
-            let given = request
-                .metadata()
-                .get("authorization")
-                .map(|v| v.as_bytes())
-                .unwrap_or(b"");
-            if constant_time_eq(given, expected) {
+            if tokens.allows(&request) {
                 Ok(request)
             } else {
                 let address = request

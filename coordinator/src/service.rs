@@ -5,20 +5,18 @@
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
+use tessera_job::{BatchId, Bundle, ESTIMATOR_VERSION, PathStats};
 use tessera_proto::coordinator_server::Coordinator;
 use tessera_proto::{
-    BundleFile, FetchBundleReply, FetchBundleRequest, HeartbeatReply, HeartbeatRequest, Job,
-    JoinReply, JoinRequest, LeaseReply, LeaseRequest, LeaveReply, LeaveRequest, PROTOCOL_VERSION,
-    SubmitReply, SubmitRequest,
+    FetchBundleReply, FetchBundleRequest, HeartbeatReply, HeartbeatRequest, Job, JoinReply,
+    JoinRequest, LeaseReply, LeaseRequest, LeaveReply, LeaveRequest, PROTOCOL_VERSION, SubmitReply,
+    SubmitRequest,
 };
-use tessera_worker::Bundle;
-use tessera_worker::integrator::PathStats;
 use tonic::{Request, Response, Status};
 
 use crate::Reporter;
 use crate::job::{JobState, RequestError, SubmitOutcome};
 use crate::journal::{Coverage, JournalWriter};
-use crate::plan::BatchId;
 
 /// Milliseconds a worker with nothing to do waits before asking again.
 pub const RETRY_AFTER_MS: u32 = 200;
@@ -68,11 +66,20 @@ impl Coordinator for CoordinatorService {
     async fn join(&self, request: Request<JoinRequest>) -> Result<Response<JoinReply>, Status> {
         let address = peer(&request);
         let r = request.into_inner();
-        if r.protocol_version != PROTOCOL_VERSION {
-            let message = format!(
+        let mismatch = if r.protocol_version != PROTOCOL_VERSION {
+            Some(format!(
                 "protocol version mismatch: the worker speaks tessera protocol {}, this coordinator speaks {}",
                 r.protocol_version, PROTOCOL_VERSION
-            );
+            ))
+        } else if r.estimator_version != ESTIMATOR_VERSION {
+            Some(format!(
+                "estimator version mismatch: the worker renders estimator version {}, this job's sums come from version {ESTIMATOR_VERSION}; run workers of the coordinator's build",
+                r.estimator_version
+            ))
+        } else {
+            None
+        };
+        if let Some(message) = mismatch {
             self.reporter
                 .log(&format!("refused a worker at {address}: {message}"));
             return Err(Status::failed_precondition(message));
@@ -112,20 +119,7 @@ impl Coordinator for CoordinatorService {
             ));
             return Err(Status::not_found("no bundle with that content hash"));
         }
-        let files = self
-            .bundle
-            .files
-            .iter()
-            .map(|(path, contents)| BundleFile {
-                path: path.clone(),
-                contents: contents.clone(),
-            })
-            .collect();
-        Ok(Response::new(FetchBundleReply {
-            name: self.bundle.name.clone(),
-            scene_file: self.bundle.scene_file.clone(),
-            files,
-        }))
+        Ok(Response::new(FetchBundleReply::from(self.bundle.as_ref())))
     }
 
     async fn lease(&self, request: Request<LeaseRequest>) -> Result<Response<LeaseReply>, Status> {
@@ -144,20 +138,7 @@ impl Coordinator for CoordinatorService {
         let batches = outcome
             .batches
             .iter()
-            .map(|b| {
-                let tile = plan.tiles[b.tile as usize];
-                let samples = plan.batch_range(*b);
-                tessera_proto::Batch {
-                    tile: b.tile,
-                    pass: b.pass,
-                    x: tile.x,
-                    y: tile.y,
-                    width: tile.width,
-                    height: tile.height,
-                    sample_begin: samples.start,
-                    sample_end: samples.end,
-                }
-            })
+            .map(|b| tessera_proto::Batch::from(&plan.work_item(*b)))
             .collect::<Vec<_>>();
         let retry_after_ms = if batches.is_empty() && !outcome.job_done {
             RETRY_AFTER_MS
@@ -207,13 +188,7 @@ impl Coordinator for CoordinatorService {
         let job_done = {
             let mut state = self.state.lock().expect("state lock");
             for b in r.batches {
-                let stats = b.stats.map_or_else(PathStats::default, |s| PathStats {
-                    rays: s.rays,
-                    segments: s.segments,
-                    paths: s.paths,
-                    non_finite: s.non_finite,
-                    ..PathStats::default()
-                });
+                let stats = b.stats.map_or_else(PathStats::default, PathStats::from);
                 let batch = BatchId {
                     tile: b.tile,
                     pass: b.pass,

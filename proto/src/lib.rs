@@ -1,14 +1,18 @@
-//! The wire contract (`proto/render.proto`) and its generated tonic/prost code. Only the edges
-//! (the coordinator's service and the worker's client) use this crate.
+//! The wire contract (`proto/render.proto`) and its generated tonic/prost code, with the one
+//! place where wire messages become the job model's types and back ([`convert`]) and the
+//! shared-token check of both sides ([`auth`]). Only the edges (the coordinator's service and
+//! the worker's client) use this crate.
+
+pub mod auth;
+pub mod convert;
 
 tonic::include_proto!("tessera.v1");
 
 /// The protocol version this build speaks. Bump it on any incompatible change of render.proto.
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 
-/// The most bytes a pixel's sums can take in `BatchSums.sums`: 3 sums and 3 sums of
-/// squares, each a header byte and at most 16 value bytes (see render.proto).
-pub const MAX_SUM_BYTES_PER_PIXEL: usize = 6 * 17;
+/// The most bytes a pixel's sums can take in `BatchSums.sums` (see render.proto).
+pub const MAX_SUM_BYTES_PER_PIXEL: usize = tessera_job::sums::MAX_BYTES_PER_PIXEL;
 
 /// The most batches one `SubmitRequest` may carry.
 pub const MAX_BATCHES_PER_SUBMIT: usize = 64;

@@ -7,8 +7,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use tessera_worker::render::render_film;
-use tessera_worker::{Bundle, Film, RenderSettings, Scene};
+use tessera_job::{Film, RenderSettings};
+use tessera_render::Scene;
+use tessera_render::render::render_film;
 
 /// A folder under the system's temporary folder, removed on drop.
 pub struct TempDir(pub PathBuf);
@@ -54,7 +55,7 @@ pub fn repo() -> PathBuf {
 }
 
 pub fn load(path: &Path) -> Scene {
-    Scene::load(&Bundle::from_path(path).unwrap()).unwrap()
+    Scene::load(&tessera_scene::bundle::read(path).unwrap()).unwrap()
 }
 
 /// Render samples [0, spp) of every pixel with `settings` on the global rayon pool.

@@ -6,14 +6,35 @@
 use std::collections::HashMap;
 use std::ops::Range;
 
-use tessera_worker::Tile;
-use tessera_worker::film::plan_tiles;
+use crate::film::{Tile, plan_tiles};
+
+/// Default tile side in pixels.
+pub const DEFAULT_TILE: u32 = 32;
+/// Default samples per pixel in one batch.
+pub const DEFAULT_BATCH_SPP: u32 = 16;
+/// The most batches a job may have (one bit each while it runs).
+pub const MAX_BATCHES: usize = 1 << 30;
 
 /// A batch: one tile, one pass.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct BatchId {
     pub tile: u32,
     pub pass: u32,
+}
+
+/// What a worker is asked to render: samples `samples` of every pixel of `tile`, for batch `id`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct WorkItem {
+    pub id: BatchId,
+    pub tile: Tile,
+    pub samples: Range<u32>,
+}
+
+impl WorkItem {
+    /// Camera samples in the item: pixels × samples per pixel.
+    pub fn sample_count(&self) -> u64 {
+        self.tile.pixel_count() as u64 * self.samples.len() as u64
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -49,10 +70,21 @@ impl Plan {
             .map_or(nominal.clone(), |&start| start..nominal.end)
     }
 
-    /// The sample range of pass `pass`.
+    /// The sample range of pass `pass` (empty past the last pass). In u64, so that no sum wraps
+    /// near `u32::MAX`.
     pub fn samples(&self, pass: u32) -> Range<u32> {
-        let begin = pass * self.batch_spp;
-        begin..(begin + self.batch_spp).min(self.spp)
+        let begin = (pass as u64 * self.batch_spp as u64).min(self.spp as u64);
+        let end = (begin + self.batch_spp as u64).min(self.spp as u64);
+        begin as u32..end as u32
+    }
+
+    /// What batch `b` asks a worker to render.
+    pub fn work_item(&self, b: BatchId) -> WorkItem {
+        WorkItem {
+            id: b,
+            tile: self.tiles[b.tile as usize],
+            samples: self.batch_range(b),
+        }
     }
 
     pub fn batch_count(&self) -> usize {
@@ -107,6 +139,15 @@ mod tests {
             }
             assert_eq!(next, spp, "spp {spp} batch {batch}");
         }
+    }
+
+    #[test]
+    fn sample_ranges_do_not_wrap_near_the_largest_spp() {
+        let plan = Plan::new(1, 1, 1, u32::MAX, (1 << 31) + 1);
+        assert_eq!(plan.passes, 2);
+        assert_eq!(plan.samples(0), 0..(1 << 31) + 1);
+        assert_eq!(plan.samples(1), (1 << 31) + 1..u32::MAX);
+        assert!(plan.samples(2).is_empty());
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! The byte encoding of a batch's sums on the wire (`SubmitRequest.sums` in render.proto) and
+//! The byte encoding of a batch's sums on the wire (`BatchSums.sums` in render.proto) and
 //! in the journal: for every pixel, row-major, the three sums then the three sums of squares.
 //! The sample count is not sent: every pixel of a batch has the batch's sample count.
 //!
@@ -94,7 +94,7 @@ pub enum SumsError {
 /// slow software routine). Good enough for a plausibility check, never for an image.
 #[inline]
 fn approx_f64(v: u128) -> f64 {
-    const TWO_64: f64 = 18_446_744_073_709_551_616.0;
+    use crate::film::TWO_64;
     (v >> 64) as u64 as f64 * TWO_64 + v as u64 as f64
 }
 

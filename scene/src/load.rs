@@ -1,6 +1,6 @@
-//! From a bundle to a [`Scene`]: the scene file's fields, the OBJ meshes (through `tobj`,
-//! polygons triangulated) and their MTL materials, each checked with an error that names the
-//! file and the line or field.
+//! From a bundle to a [`SceneDescription`]: the scene file's fields, the OBJ meshes (through
+//! `tobj`, polygons triangulated) and their MTL materials, each checked with an error that
+//! names the file and the line or field.
 
 use std::cell::RefCell;
 use std::io::Cursor;
@@ -8,21 +8,16 @@ use std::path::Path;
 
 use glam::Vec3A;
 
-use super::bundle::{join_relative, relative_path};
-use super::config::{self, SceneFile};
-use super::{Bundle, Emitter, Material, Scene, SceneError};
-use crate::bvh::{Bvh, BvhPreset};
-use crate::camera::Camera;
-use crate::geometry::Triangle;
+use tessera_job::bundle::MAX_BUNDLE_BYTES;
+
+use crate::bundle::{join_relative, relative_path};
+use crate::config::{self, MAX_PIXELS, MAX_TRIANGLES, SceneFile};
+use crate::{Bundle, CameraSpec, MaterialDesc, Mesh, SceneDescription, SceneError, is_degenerate};
 
 /// Reflectance of faces with no material, or of a material with no `Kd`.
 pub const DEFAULT_KD: f32 = 0.5;
-/// The most pixels an image may have (the coordinator keeps 104 bytes of sums a pixel).
-pub const MAX_PIXELS: u64 = 1 << 25;
-/// The most triangles a scene may have.
-pub const MAX_TRIANGLES: usize = 1 << 26;
 
-pub(super) fn load(bundle: &Bundle) -> Result<Scene, SceneError> {
+pub(crate) fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
     let file = bundle.scene_file.as_str();
     let text = text_of(bundle, file, file)?;
     let scene_file: SceneFile = config::parse(file, text)?;
@@ -36,78 +31,47 @@ pub(super) fn load(bundle: &Bundle) -> Result<Scene, SceneError> {
             format!("[film]: {width}x{height} is more than the {MAX_PIXELS}-pixel limit"),
         ));
     }
-    if bundle.size() > super::bundle::MAX_BUNDLE_BYTES {
+    if bundle.size() > MAX_BUNDLE_BYTES {
         return Err(SceneError::new(
             file,
             "the scene's files are larger than the 1 GiB limit",
         ));
     }
-    let camera = camera(file, &scene_file, width, height)?;
+    let camera = camera(file, &scene_file)?;
     let settings = scene_file.render.settings(file)?;
 
-    let mut materials: Vec<Material> = Vec::new();
-    let mut triangles = Vec::new();
-    let mut material_of = Vec::new();
-    for (i, mesh) in scene_file.mesh.iter().enumerate() {
+    let mut materials: Vec<MaterialDesc> = Vec::new();
+    let mut mesh = Mesh::default();
+    for (i, m) in scene_file.mesh.iter().enumerate() {
         let field = format!("[[mesh]] #{} obj", i + 1);
-        let obj = relative_path(file, &field, &mesh.obj)?;
-        load_obj(
-            bundle,
-            &obj,
-            &mut materials,
-            &mut triangles,
-            &mut material_of,
-            &mut warnings,
-        )?;
-        if triangles.len() > MAX_TRIANGLES {
+        let obj = relative_path(file, &field, &m.obj)?;
+        load_obj(bundle, &obj, &mut materials, &mut mesh, &mut warnings)?;
+        if mesh.triangles.len() > MAX_TRIANGLES {
             return Err(SceneError::new(
                 &obj,
                 format!("the scene has more than the {MAX_TRIANGLES}-triangle limit"),
             ));
         }
     }
-    if triangles.is_empty() {
+    if mesh.triangles.is_empty() {
         return Err(SceneError::new(
             file,
             "the scene has no triangles (add a [[mesh]] with faces)",
         ));
     }
-
-    let normals: Vec<Vec3A> = triangles
-        .iter()
-        .map(|t: &Triangle| t.normal().expect("degenerate triangles were dropped"))
-        .collect();
-    let emitters: Vec<Emitter> = triangles
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| materials[material_of[*i] as usize].is_emissive())
-        .map(|(i, t)| {
-            Emitter::new(
-                i as u32,
-                *t,
-                normals[i],
-                materials[material_of[i] as usize].ke,
-            )
-        })
-        .collect();
-    if emitters.is_empty() {
+    if !materials.iter().any(MaterialDesc::is_emissive) {
         warnings.push(format!(
             "{file}: no emitter (no material with Ke > 0): the image will be black"
         ));
     }
-    let bvh = Bvh::build(&triangles, BvhPreset::default());
-    Ok(Scene {
+    Ok(SceneDescription {
         name: bundle.name.clone(),
         camera,
         width,
         height,
         settings,
-        triangles,
-        normals,
-        material_of,
+        mesh,
         materials,
-        emitters,
-        bvh,
         warnings,
     })
 }
@@ -129,7 +93,7 @@ fn text_of<'a>(bundle: &'a Bundle, path: &str, referenced_by: &str) -> Result<&'
     })
 }
 
-fn camera(file: &str, s: &SceneFile, width: u32, height: u32) -> Result<Camera, SceneError> {
+fn camera(file: &str, s: &SceneFile) -> Result<CameraSpec, SceneError> {
     let eye = config::vec3(file, "[camera].eye", s.camera.eye)?;
     let target = config::vec3(file, "[camera].target", s.camera.target)?;
     let up = config::vec3(file, "[camera].up", s.camera.up)?;
@@ -153,7 +117,12 @@ fn camera(file: &str, s: &SceneFile, width: u32, height: u32) -> Result<Camera, 
             format!("[camera].vfov: {vfov} must be in (0, 180) degrees"),
         ));
     }
-    Ok(Camera::look_at(eye, target, up, vfov, width, height))
+    Ok(CameraSpec {
+        eye,
+        target,
+        up,
+        vfov,
+    })
 }
 
 /// Check what `tobj` would accept silently or reject without a line number: every vertex has
@@ -287,9 +256,8 @@ fn unmodelled_statements(file: &str, text: &str, warnings: &mut Vec<String>) {
 fn load_obj(
     bundle: &Bundle,
     obj: &str,
-    materials: &mut Vec<Material>,
-    triangles: &mut Vec<Triangle>,
-    material_of: &mut Vec<u32>,
+    materials: &mut Vec<MaterialDesc>,
+    out: &mut Mesh,
     warnings: &mut Vec<String>,
 ) -> Result<(), SceneError> {
     let text = text_of(bundle, obj, &bundle.scene_file)?;
@@ -395,7 +363,7 @@ fn load_obj(
             }
             None => Vec3A::ZERO,
         };
-        materials.push(Material {
+        materials.push(MaterialDesc {
             name: m.name.clone(),
             kd,
             ke,
@@ -412,7 +380,7 @@ fn load_obj(
                     "{obj}: faces with no material (object '{}'); using Kd {DEFAULT_KD}",
                     model.name
                 ));
-                materials.push(Material {
+                materials.push(MaterialDesc {
                     name: "default".into(),
                     kd: Vec3A::splat(DEFAULT_KD),
                     ke: Vec3A::ZERO,
@@ -420,22 +388,21 @@ fn load_obj(
                 materials.len() as u32 - 1
             }),
         };
-        let pos = |i: u32| {
-            let i = i as usize * 3;
-            Vec3A::new(
-                mesh.positions[i],
-                mesh.positions[i + 1],
-                mesh.positions[i + 2],
-            )
-        };
+        // This model's vertex i is out.positions[first + i].
+        let first = out.positions.len() as u32;
+        out.positions.extend(
+            mesh.positions
+                .chunks_exact(3)
+                .map(|p| Vec3A::new(p[0], p[1], p[2])),
+        );
         for f in mesh.indices.chunks_exact(3) {
-            let tri = Triangle::new(pos(f[0]), pos(f[1]), pos(f[2]));
-            if tri.normal().is_none() {
+            let t = [first + f[0], first + f[1], first + f[2]];
+            if is_degenerate(t.map(|i| out.positions[i as usize])) {
                 degenerate += 1;
                 continue;
             }
-            triangles.push(tri);
-            material_of.push(id);
+            out.triangles.push(t);
+            out.material_of.push(id);
         }
     }
     if degenerate > 0 {

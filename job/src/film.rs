@@ -15,7 +15,7 @@ pub const SUM_FRAC_BITS: i32 = 64;
 pub const SQ_FRAC_BITS: i32 = 48;
 
 /// 2⁶⁴ as f64.
-const TWO_64: f64 = 18_446_744_073_709_551_616.0;
+pub(crate) const TWO_64: f64 = 18_446_744_073_709_551_616.0;
 
 #[inline]
 fn to_fixed(x: f64, frac_bits: i32) -> u128 {

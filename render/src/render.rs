@@ -4,21 +4,63 @@
 
 use std::ops::Range;
 
+use glam::Vec3A;
 use rayon::prelude::*;
+use tessera_job::{Film, PathStats, PixelSum, RenderSettings, Tile, plan_tiles};
 
-use crate::film::{Film, PixelSum, Tile, plan_tiles};
-use crate::integrator::{PathStats, radiance};
-use crate::light::LightSampler;
+use crate::integrator;
+use crate::light::LightSamplers;
 use crate::sampler::Sampler;
-use crate::scene::{RenderSettings, Scene};
+use crate::scene::Scene;
 
-/// Tile side used by the single-machine renderer.
-pub const DEFAULT_TILE: u32 = 32;
+/// An estimator of the radiance along a camera ray: [`integrator::radiance`], or the
+/// reference [`integrator::simple::radiance`].
+pub trait Estimator:
+    Fn(&Scene, &LightSamplers, &RenderSettings, Vec3A, Vec3A, &mut Sampler, &mut PathStats) -> Vec3A
+    + Sync
+{
+}
 
-/// The per-pixel sums of samples `samples` (sample indices) of every pixel of `tile`, row-major.
+impl<F> Estimator for F where
+    F: Fn(
+            &Scene,
+            &LightSamplers,
+            &RenderSettings,
+            Vec3A,
+            Vec3A,
+            &mut Sampler,
+            &mut PathStats,
+        ) -> Vec3A
+        + Sync
+{
+}
+
+/// The per-pixel sums of samples `samples` (sample indices) of every pixel of `tile`, row-major,
+/// by the production estimator.
 pub fn render_tile(
     scene: &Scene,
-    lights: &LightSampler,
+    lights: &LightSamplers,
+    settings: &RenderSettings,
+    tile: &Tile,
+    samples: Range<u32>,
+    stats: &mut PathStats,
+) -> Vec<PixelSum> {
+    render_tile_with(
+        &integrator::radiance,
+        scene,
+        lights,
+        settings,
+        tile,
+        samples,
+        stats,
+    )
+}
+
+/// [`render_tile`] with the estimator `radiance`.
+pub fn render_tile_with(
+    radiance: &impl Estimator,
+    scene: &Scene,
+    lights: &LightSamplers,
     settings: &RenderSettings,
     tile: &Tile,
     samples: Range<u32>,
@@ -43,7 +85,7 @@ pub fn render_tile(
                     sum.add_sample(l);
                 } else {
                     stats.non_finite += 1;
-                    sum.add_sample(glam::Vec3A::ZERO);
+                    sum.add_sample(Vec3A::ZERO);
                 }
             }
         }
@@ -60,14 +102,41 @@ pub fn render_film(
     tile_size: u32,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (Film, PathStats) {
-    let lights = LightSampler::new(settings.light_sampler, &scene.emitters);
+    render_film_with(
+        &integrator::radiance,
+        scene,
+        settings,
+        samples,
+        tile_size,
+        progress,
+    )
+}
+
+/// [`render_film`] with the estimator `radiance`.
+pub fn render_film_with(
+    radiance: &impl Estimator,
+    scene: &Scene,
+    settings: &RenderSettings,
+    samples: Range<u32>,
+    tile_size: u32,
+    progress: &(dyn Fn(u64) + Sync),
+) -> (Film, PathStats) {
+    let lights = LightSamplers::new(settings.light_sampler, &scene.emitters);
     let tiles = plan_tiles(scene.width, scene.height, tile_size);
     let per_sample = samples.len() as u64;
     let results: Vec<(Vec<PixelSum>, PathStats)> = tiles
         .par_iter()
         .map(|tile| {
             let mut stats = PathStats::default();
-            let sums = render_tile(scene, &lights, settings, tile, samples.clone(), &mut stats);
+            let sums = render_tile_with(
+                radiance,
+                scene,
+                &lights,
+                settings,
+                tile,
+                samples.clone(),
+                &mut stats,
+            );
             progress(tile.pixel_count() as u64 * per_sample);
             (sums, stats)
         })

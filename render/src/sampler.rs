@@ -13,31 +13,7 @@
 //!   estimator stays unbiased. The index is never permuted by a function of the total spp, so a render of
 //!   `[0, n)` is a prefix of a render of `[0, 2n)`.
 
-/// Which sample stream to draw from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SamplerKind {
-    Independent,
-    #[default]
-    Sobol,
-}
-
-impl SamplerKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            SamplerKind::Independent => "independent",
-            SamplerKind::Sobol => "sobol",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "independent" => Some(SamplerKind::Independent),
-            "sobol" => Some(SamplerKind::Sobol),
-            _ => None,
-        }
-    }
-}
+pub use tessera_job::SamplerKind;
 
 /// A 64-bit finaliser with full avalanche (splitmix64's).
 #[inline]

@@ -8,7 +8,7 @@
 
 use glam::Vec3A;
 
-use crate::scene::Emitter;
+use super::{Emitter, LightChoice, LightSampler};
 
 /// A cone of directions: axis `w` and the cosine of its half-angle (−1: all directions).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -178,6 +178,7 @@ impl Node {
 }
 
 /// The tree; nodes in depth-first order (an inner node's first child follows it).
+#[derive(Clone, Debug)]
 pub struct LightTree {
     nodes: Vec<Node>,
 }
@@ -269,6 +270,21 @@ impl LightTree {
             return 0.0;
         }
         walk(self, 0, p, n, emitter, 1.0).unwrap_or(0.0)
+    }
+}
+
+impl LightSampler for LightTree {
+    #[inline]
+    fn sample(&self, emitters: &[Emitter], p: Vec3A, n: Vec3A, u: f32) -> Option<LightChoice> {
+        if emitters.is_empty() {
+            return None;
+        }
+        let (emitter, pmf) = LightTree::sample(self, p, n, u)?;
+        Some(LightChoice { emitter, pmf })
+    }
+
+    fn pmf(&self, _emitters: &[Emitter], p: Vec3A, n: Vec3A, s: usize) -> f32 {
+        LightTree::pmf(self, p, n, s)
     }
 }
 

@@ -5,6 +5,7 @@
 //! Pixel (x, y) covers [x, x+1) × [y, y+1) of the film.
 
 use glam::Vec3A;
+use tessera_scene::CameraSpec;
 
 #[derive(Clone, Debug)]
 pub struct Camera {
@@ -41,6 +42,11 @@ impl Camera {
             width,
             height,
         }
+    }
+
+    /// The camera a scene file describes, for a film of `width × height` pixels.
+    pub fn from_spec(spec: &CameraSpec, width: u32, height: u32) -> Camera {
+        Camera::look_at(spec.eye, spec.target, spec.up, spec.vfov, width, height)
     }
 
     pub fn eye(&self) -> Vec3A {

@@ -1,0 +1,148 @@
+//! The one canonical identity of a job. The coordinator's job id, the journal's header (what a
+//! resume must match) and the workers' compatibility check all come from [`JobSpec::identity`],
+//! so a new setting that changes pixels is added in one place and cannot be forgotten by one of
+//! them.
+
+use sha2::{Digest, Sha256};
+
+use crate::settings::RenderSettings;
+
+/// The version of the estimator's output. Bump it whenever a change makes any job render
+/// different bits (a formula, a draw order, a rounding): journals and workers of another
+/// estimator version are refused rather than merged into one image. `tessera-render` pins the
+/// bits of a small render to this number in a test, so a change that forgets the bump fails.
+pub const ESTIMATOR_VERSION: u32 = 1;
+
+/// What a job is: the scene's bytes, its film, the settings, and the plan's shape.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct JobSpec {
+    /// The scene bundle's content hash.
+    pub bundle_hash: [u8; 32],
+    pub width: u32,
+    pub height: u32,
+    pub settings: RenderSettings,
+    /// Tile side in pixels.
+    pub tile_size: u32,
+    /// Samples per pixel in one batch.
+    pub batch_spp: u32,
+}
+
+impl JobSpec {
+    /// Every field that identifies the job, in a fixed order, as (name, value): all that changes
+    /// a pixel (the scene's bytes, the film, every setting but the sample count, the
+    /// estimator's version) and the plan's shape. The sample count is left out on purpose: a
+    /// job resumed with more samples is the same job, extended.
+    pub fn identity(&self) -> Vec<(&'static str, String)> {
+        let s = &self.settings;
+        vec![
+            ("estimator version", ESTIMATOR_VERSION.to_string()),
+            ("scene bundle (content hash)", hex(&self.bundle_hash)),
+            ("width", self.width.to_string()),
+            ("height", self.height.to_string()),
+            ("seed", s.seed.to_string()),
+            ("light_sampler", s.light_sampler.name().to_string()),
+            ("sampler", s.sampler.name().to_string()),
+            ("max_depth", s.max_depth_name()),
+            ("tile", self.tile_size.to_string()),
+            ("batch_spp", self.batch_spp.to_string()),
+        ]
+    }
+
+    /// The job's id: the first 12 bytes, in hex, of a hash of [`identity`](Self::identity).
+    pub fn id(&self) -> String {
+        let mut h = Sha256::new();
+        h.update(b"tessera-job-v2");
+        for (name, value) in self.identity() {
+            for part in [name.as_bytes(), value.as_bytes()] {
+                h.update((part.len() as u64).to_le_bytes());
+                h.update(part);
+            }
+        }
+        hex(&h.finalize()[..12])
+    }
+}
+
+/// Lower-case hex of `bytes`.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> JobSpec {
+        JobSpec {
+            bundle_hash: [7; 32],
+            width: 64,
+            height: 48,
+            settings: RenderSettings::default(),
+            tile_size: 32,
+            batch_spp: 16,
+        }
+    }
+
+    #[test]
+    fn every_setting_but_the_sample_count_changes_the_id() {
+        let a = spec();
+        let more_samples = JobSpec {
+            settings: RenderSettings {
+                spp: 4096,
+                ..a.settings
+            },
+            ..a.clone()
+        };
+        assert_eq!(a.id(), more_samples.id());
+        let changed = [
+            JobSpec {
+                bundle_hash: [8; 32],
+                ..a.clone()
+            },
+            JobSpec {
+                width: 65,
+                ..a.clone()
+            },
+            JobSpec {
+                settings: RenderSettings {
+                    seed: 1,
+                    ..a.settings
+                },
+                ..a.clone()
+            },
+            JobSpec {
+                settings: RenderSettings {
+                    light_sampler: crate::LightSamplerKind::Spatial,
+                    ..a.settings
+                },
+                ..a.clone()
+            },
+            JobSpec {
+                settings: RenderSettings {
+                    sampler: crate::SamplerKind::Independent,
+                    ..a.settings
+                },
+                ..a.clone()
+            },
+            JobSpec {
+                settings: RenderSettings {
+                    max_depth: Some(3),
+                    ..a.settings
+                },
+                ..a.clone()
+            },
+            JobSpec {
+                tile_size: 16,
+                ..a.clone()
+            },
+            JobSpec {
+                batch_spp: 8,
+                ..a.clone()
+            },
+        ];
+        for c in &changed {
+            assert_ne!(a.id(), c.id(), "{c:?}");
+        }
+        assert_eq!(a.id().len(), 24);
+        assert_eq!(a.identity()[0].1, ESTIMATOR_VERSION.to_string());
+    }
+}

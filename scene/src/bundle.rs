@@ -1,0 +1,232 @@
+//! Collecting a scene bundle from disk: the scene file and exactly the files it references
+//! (OBJ meshes and their MTL libraries), by path relative to the scene file's folder; none may
+//! leave that folder. And the embedded default scene.
+
+use std::collections::BTreeMap;
+use std::path::{Component, Path, PathBuf};
+
+use tessera_job::Bundle;
+use tessera_job::bundle::MAX_BUNDLE_BYTES;
+
+use crate::SceneError;
+
+/// The name the embedded default scene goes by (its output is `<name>.exr`).
+pub const DEFAULT_SCENE_NAME: &str = "cornell-box";
+
+/// The Cornell box compiled into the binary: what `tessera render` renders with no scene.
+pub fn embedded_default() -> Bundle {
+    let mut files = BTreeMap::new();
+    files.insert(
+        "scene.toml".to_string(),
+        include_bytes!("../../scenes/cornell-box/scene.toml").to_vec(),
+    );
+    files.insert(
+        "cornell-box.obj".to_string(),
+        include_bytes!("../../scenes/cornell-box/cornell-box.obj").to_vec(),
+    );
+    files.insert(
+        "cornell-box.mtl".to_string(),
+        include_bytes!("../../scenes/cornell-box/cornell-box.mtl").to_vec(),
+    );
+    Bundle {
+        name: DEFAULT_SCENE_NAME.to_string(),
+        scene_file: "scene.toml".to_string(),
+        files,
+    }
+}
+
+/// Read a scene file and every file it references from disk.
+pub fn read(scene_path: &Path) -> Result<Bundle, SceneError> {
+    let shown = scene_path.display().to_string();
+    let dir = scene_path
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let dir = if dir.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        dir
+    };
+    let scene_name = scene_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .ok_or_else(|| SceneError::new(&shown, "not a file name"))?;
+    let name = scene_path
+        .file_stem()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".to_string());
+    let mut bundle = Bundle {
+        name,
+        scene_file: scene_name.clone(),
+        files: BTreeMap::new(),
+    };
+    let text = read_file(&dir, &scene_name, &shown)?;
+    let scene_text = String::from_utf8(text.clone())
+        .map_err(|_| SceneError::new(&shown, "the scene file is not UTF-8 text"))?;
+    bundle.files.insert(scene_name.clone(), text);
+    let scene = crate::config::parse(&shown, &scene_text)?;
+    for (i, mesh) in scene.mesh.iter().enumerate() {
+        let obj = relative_path(&shown, &format!("[[mesh]] #{} obj", i + 1), &mesh.obj)?;
+        let obj_shown = dir.join(&obj).display().to_string();
+        let bytes = read_file(&dir, &obj, &shown)?;
+        for lib in mtllibs(&bytes) {
+            let mtl = join_relative(&obj, &lib);
+            let mtl = relative_path(&obj_shown, "mtllib", &mtl)?;
+            if let std::collections::btree_map::Entry::Vacant(slot) = bundle.files.entry(mtl) {
+                let data = read_file(&dir, slot.key(), &obj_shown)?;
+                slot.insert(data);
+            }
+        }
+        bundle.files.insert(obj, bytes);
+    }
+    if bundle.size() > MAX_BUNDLE_BYTES {
+        return Err(SceneError::new(
+            &shown,
+            format!(
+                "the scene's files hold {} bytes, more than the {MAX_BUNDLE_BYTES}-byte limit",
+                bundle.size()
+            ),
+        ));
+    }
+    Ok(bundle)
+}
+
+/// Read `rel` under `dir`, refusing a file that a symlink puts outside `dir`.
+fn read_file(dir: &Path, rel: &str, referenced_by: &str) -> Result<Vec<u8>, SceneError> {
+    let path = dir.join(rel);
+    let shown = path.display().to_string();
+    let cannot = |e: std::io::Error| {
+        SceneError::new(
+            &shown,
+            format!("cannot read (referenced by {referenced_by}): {e}"),
+        )
+    };
+    let real = path.canonicalize().map_err(cannot)?;
+    let root = dir.canonicalize().map_err(cannot)?;
+    if !real.starts_with(&root) {
+        return Err(SceneError::new(
+            &shown,
+            format!(
+                "leaves the scene's folder through a symlink (to {}); referenced by {referenced_by}",
+                real.display()
+            ),
+        ));
+    }
+    let size = std::fs::metadata(&real).map_err(cannot)?.len();
+    if size > MAX_BUNDLE_BYTES as u64 {
+        return Err(SceneError::new(
+            &shown,
+            format!("{size} bytes: larger than the {MAX_BUNDLE_BYTES}-byte limit of a scene"),
+        ));
+    }
+    std::fs::read(&real).map_err(cannot)
+}
+
+/// The `mtllib` names an OBJ file asks for (a line may name several).
+pub(crate) fn mtllibs(obj: &[u8]) -> Vec<String> {
+    let text = String::from_utf8_lossy(obj);
+    text.lines()
+        .filter_map(|l| l.trim_start().strip_prefix("mtllib"))
+        .filter(|rest| rest.starts_with(char::is_whitespace))
+        .flat_map(|rest| {
+            rest.split_whitespace()
+                .map(str::to_string)
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// `name` relative to the folder of the file `base` (both bundle paths).
+pub(crate) fn join_relative(base: &str, name: &str) -> String {
+    match base.rfind('/') {
+        Some(i) => format!("{}/{}", &base[..i], name),
+        None => name.to_string(),
+    }
+}
+
+/// Check that `path` stays inside the scene's folder and normalise it to `/` separators.
+pub(crate) fn relative_path(file: &str, field: &str, path: &str) -> Result<String, SceneError> {
+    let p = Path::new(path);
+    let mut parts: Vec<String> = Vec::new();
+    for c in p.components() {
+        match c {
+            Component::Normal(s) => parts.push(s.to_string_lossy().into_owned()),
+            Component::CurDir => {}
+            Component::ParentDir => {
+                if parts.pop().is_none() {
+                    return Err(SceneError::new(
+                        file,
+                        format!("{field}: {path:?} leaves the scene's folder"),
+                    ));
+                }
+            }
+            Component::RootDir | Component::Prefix(_) => {
+                return Err(SceneError::new(
+                    file,
+                    format!("{field}: {path:?} is absolute; paths are relative to the scene file"),
+                ));
+            }
+        }
+    }
+    if parts.is_empty() {
+        return Err(SceneError::new(
+            file,
+            format!("{field}: {path:?} names no file"),
+        ));
+    }
+    Ok(parts.join("/"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_must_stay_inside_the_scene_folder() {
+        assert_eq!(
+            relative_path("s", "f", "a/./b/../c.obj").unwrap(),
+            "a/c.obj"
+        );
+        assert!(
+            relative_path("s", "f", "../x.obj")
+                .unwrap_err()
+                .message
+                .contains("leaves")
+        );
+        assert!(
+            relative_path("s", "f", "/etc/passwd")
+                .unwrap_err()
+                .message
+                .contains("absolute")
+        );
+        assert_eq!(join_relative("meshes/a.obj", "a.mtl"), "meshes/a.mtl");
+        assert_eq!(
+            mtllibs(b"# x\nmtllib a.mtl b.mtl\nv 0 0 0\n"),
+            vec!["a.mtl", "b.mtl"]
+        );
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_symlink_out_of_the_scene_folder_is_refused() {
+        let root = std::env::temp_dir().join(format!("tessera-symlink-{}", std::process::id()));
+        let scene_dir = root.join("scene");
+        std::fs::create_dir_all(&scene_dir).unwrap();
+        std::fs::write(root.join("secret.obj"), "v 0 0 0\n").unwrap();
+        std::os::unix::fs::symlink(root.join("secret.obj"), scene_dir.join("m.obj")).unwrap();
+        let toml = "[camera]\neye = [0.0, 0.0, -1.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 1.0, 0.0]\nvfov = 40.0\n[film]\nwidth = 2\nheight = 2\n[[mesh]]\nobj = \"m.obj\"\n";
+        std::fs::write(scene_dir.join("scene.toml"), toml).unwrap();
+        let e = read(&scene_dir.join("scene.toml")).unwrap_err();
+        assert!(e.message.contains("symlink"), "{e}");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn the_embedded_default_loads() {
+        let bundle = embedded_default();
+        let scene = crate::SceneDescription::load(&bundle).expect("embedded scene loads");
+        assert_eq!(scene.width, 256);
+        assert!(scene.materials.iter().any(|m| m.is_emissive()));
+        assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+    }
+}
