@@ -224,7 +224,7 @@ fn interrupts() -> watch::Receiver<u32> {
     rx
 }
 
-fn print_summary(summary: &JobSummary, settings: &RenderSettings, scene: &Scene) {
+fn print_summary(summary: &JobSummary, settings: &RenderSettings, (width, height): (u32, u32)) {
     if !summary.complete {
         eprintln!(
             "stopped: wrote the current image to {} ({:.1} % of the samples); run the same command again to resume",
@@ -244,8 +244,8 @@ fn print_summary(summary: &JobSummary, settings: &RenderSettings, scene: &Scene)
     eprintln!(
         "rendered {}: {}x{}, {} spp, {} light sampler, {} sampler, {:.2} s, {:.2} Msamples/s, {:.2} Mrays/s; {} batches merged, {} duplicates dropped, {} rejected, {} leases expired",
         summary.output.display(),
-        scene.width,
-        scene.height,
+        width,
+        height,
         settings.spp,
         settings.light_sampler.name(),
         settings.sampler.name(),
@@ -339,7 +339,8 @@ pub fn render_embedded(
 }
 
 pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
-    let (bundle, scene) = crate::load_bundle_and_scene(args.scene.as_deref())?;
+    // Checked, never built: the coordinator does not render.
+    let (bundle, scene) = crate::load_description(args.scene.as_deref())?;
     let settings = args.settings.apply(scene.settings);
     let output = args
         .output
@@ -400,7 +401,7 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
     });
     reporter.finish();
     let summary = summary?;
-    print_summary(&summary, &settings, &scene);
+    print_summary(&summary, &settings, (scene.width, scene.height));
     if !summary.complete {
         std::process::exit(130);
     }
@@ -470,7 +471,7 @@ pub fn render(
         threads,
         true,
     )?;
-    print_summary(&summary, &settings, &scene);
+    print_summary(&summary, &settings, (scene.width, scene.height));
     if !summary.complete {
         std::process::exit(130);
     }

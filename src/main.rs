@@ -19,6 +19,7 @@ use tessera_job::settings::MAX_SPP;
 use tessera_job::{Bundle, Film, LightSamplerKind, RenderSettings, SamplerKind};
 use tessera_render::Scene;
 use tessera_render::render::render_film;
+use tessera_scene::SceneDescription;
 
 #[derive(Parser)]
 #[command(
@@ -107,17 +108,24 @@ struct RenderArgs {
     threads: Option<u32>,
 }
 
-/// Read a scene's bundle from a file, or the embedded default, and load it; print its warnings.
-pub fn load_bundle_and_scene(path: Option<&Path>) -> Result<(Bundle, Scene)> {
+/// Read a scene's bundle from a file, or the embedded default, and check it (no BVH is
+/// built); print its warnings.
+pub fn load_description(path: Option<&Path>) -> Result<(Bundle, SceneDescription)> {
     let bundle = match path {
         Some(p) => tessera_scene::bundle::read(p)?,
         None => tessera_scene::bundle::embedded_default(),
     };
-    let scene = Scene::load(&bundle)?;
-    for w in &scene.warnings {
+    let description = SceneDescription::load(&bundle)?;
+    for w in &description.warnings {
         eprintln!("warning: {w}");
     }
-    Ok((bundle, scene))
+    Ok((bundle, description))
+}
+
+/// [`load_description`], then build the renderable scene.
+pub fn load_bundle_and_scene(path: Option<&Path>) -> Result<(Bundle, Scene)> {
+    let (bundle, description) = load_description(path)?;
+    Ok((bundle, Scene::build(description)))
 }
 
 pub fn load_scene(path: Option<&Path>) -> Result<Scene> {

@@ -226,3 +226,79 @@ pub fn radiance(
     }
     path.l
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::{render_tile, render_tile_with};
+    use tessera_job::{LightSamplerKind, SamplerKind, Tile};
+
+    fn cornell() -> Scene {
+        Scene::load(&tessera_scene::bundle::embedded_default()).unwrap()
+    }
+
+    /// Every light sampler, both samplers, bounded and unbounded paths.
+    fn variants() -> Vec<RenderSettings> {
+        let mut out = Vec::new();
+        for &light_sampler in LightSamplerKind::ALL {
+            for &sampler in SamplerKind::ALL {
+                for max_depth in [None, Some(3)] {
+                    out.push(RenderSettings {
+                        spp: 4,
+                        seed: 11,
+                        light_sampler,
+                        sampler,
+                        max_depth,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    const TILE: Tile = Tile {
+        x: 96,
+        y: 100,
+        width: 24,
+        height: 20,
+    };
+
+    #[test]
+    fn the_path_integrator_gives_the_reference_bits_on_lambertian_scenes() {
+        let scene = cornell();
+        assert!(simple::supports(&scene));
+        for s in variants() {
+            let lights = LightSamplers::new(s.light_sampler, &scene.emitters);
+            let (mut a, mut b) = (PathStats::default(), PathStats::default());
+            let path = render_tile(&scene, &lights, &s, &TILE, 0..4, &mut a);
+            let reference =
+                render_tile_with(&simple::radiance, &scene, &lights, &s, &TILE, 0..4, &mut b);
+            assert_eq!(path, reference, "{s:?}");
+            assert_eq!(a, b, "{s:?}: the same rays and segments");
+        }
+    }
+
+    /// The bits the estimator renders for a small job, per [`tessera_job::ESTIMATOR_VERSION`].
+    /// If this fails, the estimator's output changed: bump `ESTIMATOR_VERSION` (so journals and
+    /// workers of the old one are refused) and put the new version and digest here.
+    #[test]
+    fn the_estimator_version_pins_the_bits() {
+        use sha2::{Digest, Sha256};
+        let scene = cornell();
+        let mut h = Sha256::new();
+        for s in variants() {
+            let lights = LightSamplers::new(s.light_sampler, &scene.emitters);
+            let sums = render_tile(&scene, &lights, &s, &TILE, 0..4, &mut PathStats::default());
+            h.update(tessera_job::sums::encode_sums(&sums));
+        }
+        let digest: String = h.finalize()[..8]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(
+            (tessera_job::ESTIMATOR_VERSION, digest.as_str()),
+            (1, "22decdf10ac6cb9c"),
+            "the estimator's output changed: bump ESTIMATOR_VERSION and pin the new digest"
+        );
+    }
+}
