@@ -328,25 +328,21 @@ fn farm_processes(
     }
     let mut coordinator = Command::new(&exe)
         .args(&coord_args)
+        .args(["--log-format", "json"])
         .stderr(Stdio::piped())
         .stdout(Stdio::null())
         .spawn()?;
-    let stderr = coordinator.stderr.take().expect("piped");
-    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(stderr));
-    let mut url = None;
-    for line in lines.by_ref() {
-        let line = line?;
-        if let Some(rest) = line.split("listening on ").nth(1) {
-            url = rest.split(':').take(2).collect::<Vec<_>>().join(":").into();
-            break;
-        }
-    }
-    let Some(url) = url else {
+    let mut events = crate::log::json_events(coordinator.stderr.take().expect("piped"));
+    let Some(address) = events
+        .by_ref()
+        .find(|e| e["event"] == "listening")
+        .and_then(|e| e["address"].as_str().map(str::to_string))
+    else {
         let _ = coordinator.kill();
         let _ = coordinator.wait();
         anyhow::bail!("the coordinator did not start");
     };
-    let url = format!("http://{url}");
+    let url = format!("http://{address}");
     let mut workers = Vec::new();
     for _ in 0..2 {
         workers.push(
@@ -362,16 +358,11 @@ fn farm_processes(
                 .spawn()?,
         );
     }
-    let mut seconds = None;
-    for line in lines {
-        let line = line?;
-        if let Some(rest) = line.strip_prefix("rendered ") {
-            // "... , 1.23 s, ..." : the coordinator's own render time.
-            seconds = rest
-                .split(", ")
-                .find_map(|f| f.strip_suffix(" s").and_then(|v| v.parse::<f64>().ok()));
-        }
-    }
+    // The coordinator's own render time.
+    let seconds = events
+        .find(|e| e["event"] == "job.finished")
+        .and_then(|e| e["seconds"].as_f64());
+    events.for_each(drop);
     let status = coordinator.wait()?;
     for mut w in workers {
         w.wait()?;

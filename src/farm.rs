@@ -8,8 +8,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
-use tessera_coordinator::{JobConfig, JobSummary, Reporter};
+use tessera_coordinator::{JobConfig, JobSummary};
 use tessera_job::{Bundle, RenderSettings};
 use tessera_job::{DEFAULT_BATCH_SPP, DEFAULT_TILE};
 use tessera_render::Scene;
@@ -17,67 +16,8 @@ use tessera_worker::{StopReason, WorkerConfig};
 use tokio::sync::watch;
 
 use crate::SettingsArgs;
-
-/// Log lines and a progress bar (samples merged, rate, ETA, workers) on stderr. The bar is
-/// drawn only when stderr is a terminal; log lines are always printed.
-pub struct BarReporter {
-    bar: ProgressBar,
-    /// Leave out workers joining and leaving (the embedded farm's one worker).
-    quiet_workers: bool,
-}
-
-impl BarReporter {
-    pub fn new(show: bool) -> BarReporter {
-        BarReporter::with_workers_logged(show, true)
-    }
-
-    pub fn with_workers_logged(show: bool, log_workers: bool) -> BarReporter {
-        let bar = if show {
-            ProgressBar::new(0)
-        } else {
-            ProgressBar::hidden()
-        };
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{bar:40} {human_pos}/{human_len} samples  {per_sec}  ETA {eta}  {msg}",
-            )
-            .expect("valid template"),
-        );
-        BarReporter {
-            bar,
-            quiet_workers: !log_workers,
-        }
-    }
-
-    pub fn finish(&self) {
-        self.bar.finish_and_clear();
-    }
-}
-
-impl Reporter for BarReporter {
-    fn log(&self, line: &str) {
-        if self.quiet_workers
-            && line.starts_with("worker ")
-            && (line.ends_with(" joined") || line.contains(") left ("))
-        {
-            return;
-        }
-        if self.bar.is_hidden() {
-            eprintln!("{line}");
-        } else {
-            self.bar.println(line);
-        }
-    }
-
-    fn progress(&self, samples_done: u64, total: u64, workers: usize) {
-        self.bar.set_length(total);
-        self.bar.set_position(samples_done);
-        self.bar.set_message(format!(
-            "{workers} worker{}",
-            if workers == 1 { "" } else { "s" }
-        ));
-    }
-}
+use crate::console::{Console, worker_events};
+use crate::log::emit;
 
 /// Farm job settings beyond the render settings.
 #[derive(Args, Clone, Debug)]
@@ -193,6 +133,30 @@ pub struct WorkerArgs {
     ca: Option<PathBuf>,
 }
 
+/// The token of a coordinator listening beyond loopback with none given: the one kept in its
+/// state folder, or a new one kept there (without a state folder: a new one each run).
+fn generated_token(state_dir: Option<&std::path::Path>, listen: &SocketAddr) -> Result<String> {
+    let (token, new, kept) = match state_dir {
+        Some(dir) => {
+            let (t, new) = tessera_coordinator::persistent_token(dir)
+                .with_context(|| format!("cannot keep a token in {}", dir.display()))?;
+            (t, new, Some(dir.join(tessera_coordinator::TOKEN_FILE)))
+        }
+        None => (tessera_coordinator::generate_token()?, true, None),
+    };
+    let file = kept
+        .as_ref()
+        .map_or_else(String::new, |p| p.display().to_string());
+    let whence = match (&kept, new) {
+        (Some(p), true) => format!("generated one and keep it in {}", p.display()),
+        (Some(p), false) => format!("using the one kept in {}", p.display()),
+        (None, _) => "generated one for this run (no state folder keeps it)".to_string(),
+    };
+    emit!(false, "token", { token_file = %file, generated = new, },
+        "listening on {listen} with no --token: {whence}; start workers with --token {token} (or TESSERA_TOKEN={token})");
+    Ok(token)
+}
+
 pub fn runtime() -> Result<tokio::runtime::Runtime> {
     // Two async threads are plenty: rendering runs on rayon, never on these.
     tokio::runtime::Builder::new_current_thread()
@@ -224,44 +188,54 @@ fn interrupts() -> watch::Receiver<u32> {
     rx
 }
 
+/// The end of a job in words and fields (`job.finished`, or `job.stopped` when interrupted).
 fn print_summary(summary: &JobSummary, settings: &RenderSettings, (width, height): (u32, u32)) {
+    let percent = 100.0 * summary.samples_done as f64 / summary.total_samples.max(1) as f64;
     if !summary.complete {
-        eprintln!(
-            "stopped: wrote the current image to {} ({:.1} % of the samples); run the same command again to resume",
-            summary.output.display(),
-            100.0 * summary.samples_done as f64 / summary.total_samples.max(1) as f64
-        );
+        emit!(true, "job.stopped", {
+            job_id = %summary.job_id,
+            output = %summary.output.display(),
+            samples_done = summary.samples_done,
+            total = summary.total_samples,
+        }, "stopped: wrote the current image to {} ({percent:.1} % of the samples); run the same command again to resume", summary.output.display());
         return;
     }
     if summary.resumed_batches > 0 {
-        eprintln!(
-            "resumed: {} batches came from the journal",
-            summary.resumed_batches
-        );
+        emit!(false, "job.resumed", { batches = summary.resumed_batches, },
+            "resumed: {} batches came from the journal", summary.resumed_batches);
     }
     let secs = summary.seconds.max(1e-9);
     let c = summary.counters;
-    eprintln!(
-        "rendered {}: {}x{}, {} spp, {} light sampler, {} sampler, {:.2} s, {:.2} Msamples/s, {:.2} Mrays/s; {} batches merged, {} duplicates dropped, {} rejected, {} leases expired",
-        summary.output.display(),
+    let msamples = summary.stats.paths as f64 / secs / 1e6;
+    let mrays = summary.stats.rays as f64 / secs / 1e6;
+    emit!(false, "job.finished", {
+        job_id = %summary.job_id,
+        output = %summary.output.display(),
         width,
         height,
+        spp = settings.spp,
+        seconds = secs,
+        msamples_per_second = msamples,
+        mrays_per_second = mrays,
+        merged = c.merged,
+        duplicates_dropped = c.duplicates_dropped,
+        rejected = c.rejected,
+        leases_expired = c.leases_expired,
+        resumed_batches = summary.resumed_batches,
+    },
+        "rendered {}: {width}x{height}, {} spp, {} light sampler, {} sampler, {secs:.2} s, {msamples:.2} Msamples/s, {mrays:.2} Mrays/s; {} batches merged, {} duplicates dropped, {} rejected, {} leases expired",
+        summary.output.display(),
         settings.spp,
-        settings.light_sampler.name(),
-        settings.sampler.name(),
-        secs,
-        summary.stats.paths as f64 / secs / 1e6,
-        summary.stats.rays as f64 / secs / 1e6,
+        settings.light_sampler,
+        settings.sampler,
         c.merged,
         c.duplicates_dropped,
         c.rejected,
         c.leases_expired,
     );
     if summary.stats.non_finite > 0 {
-        eprintln!(
-            "warning: {} sample(s) were not finite and were counted as black",
-            summary.stats.non_finite
-        );
+        emit!(true, "job.non_finite", { samples = summary.stats.non_finite, },
+            "{} sample(s) were not finite and were counted as black", summary.stats.non_finite);
     }
 }
 
@@ -278,7 +252,7 @@ pub fn render_embedded(
     show_progress: bool,
 ) -> Result<JobSummary> {
     let rt = runtime()?;
-    let reporter = Arc::new(BarReporter::with_workers_logged(show_progress, false));
+    let console = Console::new(show_progress, true);
     let result = rt.block_on(async {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
@@ -306,24 +280,15 @@ pub fn render_embedded(
         let coordinator = tokio::spawn(tessera_coordinator::run(
             listener,
             config,
-            reporter.clone(),
+            console.events(),
             interrupted(),
         ));
-        let log_to = reporter.clone();
         let worker = tokio::spawn(tessera_worker::run(
             WorkerConfig {
                 coordinator: url,
                 threads,
                 name: "embedded".to_string(),
-                log: Arc::new(move |line: &str| {
-                    if line.contains("lost")
-                        || line.contains("cannot")
-                        || line.contains("rejected")
-                        || line.contains("interrupted")
-                    {
-                        log_to.log(line)
-                    }
-                }),
+                events: worker_events(true),
                 preloaded: Some((hash, scene)),
                 token: None,
                 ca: None,
@@ -334,7 +299,7 @@ pub fn render_embedded(
         worker.abort();
         Ok::<_, anyhow::Error>(summary)
     });
-    reporter.finish();
+    console.finish();
     result
 }
 
@@ -346,32 +311,27 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
         .output
         .unwrap_or_else(|| PathBuf::from(format!("{}.exr", scene.name)));
     let rt = runtime()?;
-    let reporter = Arc::new(BarReporter::new(true));
+    let console = Console::new(true, false);
     let summary = rt.block_on(async {
         let listener = tokio::net::TcpListener::bind(args.listen)
             .await
             .with_context(|| format!("cannot listen on {}", args.listen))?;
-        reporter.log(&format!(
-            "coordinator listening on {}: {} ({}x{}, {} spp, tile {}, {} spp a batch)",
-            listener.local_addr()?,
-            scene.name,
-            scene.width,
-            scene.height,
-            settings.spp,
-            args.plan.tile,
-            args.plan.batch_spp
-        ));
+        emit!(false, "job", {
+            scene = %scene.name,
+            width = scene.width,
+            height = scene.height,
+            spp = settings.spp,
+            tile = args.plan.tile,
+            batch_spp = args.plan.batch_spp,
+        }, "job: {} ({}x{}, {} spp, tile {}, {} spp a batch)",
+            scene.name, scene.width, scene.height, settings.spp, args.plan.tile, args.plan.batch_spp);
         let (state_dir, fresh, checkpoint) = args.state.apply(&output);
         let token = match args.token.clone().filter(|t| !t.is_empty()) {
             Some(t) => Some(t),
-            None if !args.listen.ip().is_loopback() => {
-                let t = tessera_coordinator::generate_token()?;
-                reporter.log(&format!(
-                    "listening on {} with no --token: generated one; start workers with --token {t} (or TESSERA_TOKEN={t})",
-                    args.listen
-                ));
-                Some(t)
-            }
+            None if !args.listen.ip().is_loopback() => Some(generated_token(
+                state_dir.as_deref(),
+                &args.listen,
+            )?),
             None => None,
         };
         let tls = match (&args.tls_cert, &args.tls_key) {
@@ -396,10 +356,10 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
             tls,
         };
         Ok::<_, anyhow::Error>(
-            tessera_coordinator::run(listener, config, reporter.clone(), interrupted()).await?,
+            tessera_coordinator::run(listener, config, console.events(), interrupted()).await?,
         )
     });
-    reporter.finish();
+    console.finish();
     let summary = summary?;
     print_summary(&summary, &settings, (scene.width, scene.height));
     if !summary.complete {
@@ -419,7 +379,7 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
             coordinator: args.coordinator.clone(),
             threads,
             name: args.name.clone().unwrap_or_else(worker_name),
-            log: Arc::new(|line: &str| eprintln!("{line}")),
+            events: worker_events(false),
             preloaded: None,
             token: args.token.clone().filter(|t| !t.is_empty()),
             ca: match &args.ca {
@@ -435,12 +395,18 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
         StopReason::JobDone => "the job is complete",
         StopReason::Interrupted => "interrupted",
     };
-    eprintln!(
-        "worker done ({why}): {} batches, {:.2} Msamples in {:.1} s, render threads busy {:.1} %",
+    let busy = 100.0 * summary.busy(threads);
+    emit!(false, "worker.done", {
+        reason = why,
+        batches = summary.batches,
+        samples = summary.samples,
+        seconds = summary.seconds,
+        busy_percent = busy,
+    },
+        "worker done ({why}): {} batches, {:.2} Msamples in {:.1} s, render threads busy {busy:.1} %",
         summary.batches,
         summary.samples as f64 / 1e6,
         summary.seconds,
-        100.0 * summary.busy(threads)
     );
     Ok(())
 }

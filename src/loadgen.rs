@@ -56,6 +56,8 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
             "1",
             "--tile",
             &tile,
+            "--log-format",
+            "json",
             "-o",
         ])
         .arg(&out)
@@ -63,21 +65,14 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
         .stderr(Stdio::piped())
         .spawn()?;
     let pid = coordinator.id();
-    let stderr = coordinator.stderr.take().expect("piped");
-    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(stderr));
-    let url = loop {
-        let line = lines
-            .next()
-            .ok_or_else(|| anyhow!("the coordinator did not start"))??;
-        if let Some(rest) = line.split("listening on ").nth(1) {
-            break format!(
-                "http://{}",
-                rest.split(':').take(2).collect::<Vec<_>>().join(":")
-            );
-        }
-    };
+    let mut events = crate::log::json_events(coordinator.stderr.take().expect("piped"));
+    let url = events
+        .by_ref()
+        .find(|e| e["event"] == "listening")
+        .and_then(|e| e["address"].as_str().map(|a| format!("http://{a}")))
+        .ok_or_else(|| anyhow!("the coordinator did not start"))?;
     // Keep draining the coordinator's log so it never blocks on a full pipe.
-    std::thread::spawn(move || for _ in lines {});
+    std::thread::spawn(move || for _ in events {});
     let sums = Arc::new(rendered_sums(args.tile)?);
 
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -1,9 +1,11 @@
 //! `tessera`: the command line. Thin: parse arguments, set up output, call into the crates.
 
 mod bench;
+mod console;
 mod converge;
 mod farm;
 mod loadgen;
+mod log;
 mod metrics;
 mod plot;
 
@@ -30,6 +32,10 @@ use tessera_scene::SceneDescription;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Log lines for a person (`human`: time, level, sentence) or for a program (`json`: one
+    /// object a line with the event's name and fields).
+    #[arg(long, global = true, value_enum, default_value_t = log::LogFormat::Human)]
+    log_format: log::LogFormat,
 }
 
 #[derive(Subcommand)]
@@ -117,7 +123,7 @@ pub fn load_description(path: Option<&Path>) -> Result<(Bundle, SceneDescription
     };
     let description = SceneDescription::load(&bundle)?;
     for w in &description.warnings {
-        eprintln!("warning: {w}");
+        log::emit!(true, "scene.warning", {}, "{w}");
     }
     Ok((bundle, description))
 }
@@ -172,6 +178,7 @@ pub fn render_with_progress(
 
 fn main() {
     let cli = Cli::parse();
+    log::init(cli.log_format);
     let result = match cli.command {
         Command::Render(a) => farm::render(
             a.scene.as_deref(),
@@ -188,7 +195,7 @@ fn main() {
         Command::Converge(a) => converge::run(a),
     };
     if let Err(e) = result {
-        eprintln!("error: {e:#}");
+        tracing::error!(event = "error", "{e:#}");
         std::process::exit(1);
     }
 }

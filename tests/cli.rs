@@ -55,12 +55,13 @@ fn assert_error(toml: &str, obj: &str, mtl: &str, file_and_line: &str, needle: &
 #[test]
 fn the_default_render_needs_no_flags() {
     let dir = TempDir::new("default");
-    let out = tessera(dir.path(), &["render", "--spp", "2"]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("rendered cornell-box.exr"),
-        "{}",
-        stderr(&out)
+    let out = run_tessera(dir.path(), &["render", "--spp", "2"]);
+    assert!(out.ok, "{}", out.text());
+    let finished = out.event("job.finished").expect("the job finished");
+    assert_eq!(finished["output"], "cornell-box.exr");
+    assert_eq!(
+        (finished["width"].as_u64(), finished["spp"].as_u64()),
+        (Some(256), Some(2))
     );
     let image = exr::read_rgb(&dir.path().join("cornell-box.exr")).unwrap();
     assert_eq!((image.width, image.height), (256, 256));

@@ -18,11 +18,11 @@ fn three_workers_give_the_bytes_of_tessera_render() {
         &["--spp", "8", "--batch-spp", "2", "--tile", "16"],
     );
     let workers: Vec<Proc> = (0..3).map(|_| worker(dir.path(), &url, "1")).collect();
-    let (ok, log) = c.wait(Duration::from_secs(120));
-    assert!(ok, "coordinator failed: {log}");
+    let done = c.wait(Duration::from_secs(120));
+    assert!(done.ok, "coordinator failed: {}", done.text());
     for w in workers {
-        let (ok, log) = w.wait(Duration::from_secs(30));
-        assert!(ok, "a worker failed: {log}");
+        let w = w.wait(Duration::from_secs(30));
+        assert!(w.ok, "a worker failed: {}", w.text());
     }
     let farm = std::fs::read(dir.path().join("farm.exr")).unwrap();
     // tessera render with the same job settings (its default tile and batch differ: bits don't).
@@ -38,16 +38,15 @@ fn a_worker_killed_mid_batch_does_not_change_the_image() {
     let dir = TempDir::new("farmkill");
     let (c, url) = coordinator(dir.path(), &["--spp", "48"]);
     let mut victim = worker(dir.path(), &url, "1");
-    victim.wait_for("joined job", Duration::from_secs(30));
+    victim.wait_event("joined", Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(400));
     victim.kill(); // SIGKILL, in the middle of a batch
     // The survivor finishes the job: the victim's batches come back either when its leases
     // expire or earlier, as backup tasks.
     let survivor = worker(dir.path(), &url, "2");
-    let (ok, log) = c.wait(Duration::from_secs(120));
-    assert!(ok, "coordinator failed: {log}");
-    let (ok, _) = survivor.wait(Duration::from_secs(30));
-    assert!(ok);
+    let done = c.wait(Duration::from_secs(120));
+    assert!(done.ok, "coordinator failed: {}", done.text());
+    assert!(survivor.wait(Duration::from_secs(30)).ok);
     let farm = std::fs::read(dir.path().join("farm.exr")).unwrap();
     assert_eq!(farm, reference_render(dir.path(), "48"));
 }
@@ -149,12 +148,17 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
     // A real worker finishes the job, the refused batches (back in the queue) included. Then
     // check the image.
     let w = worker(dir.path(), &url, "2");
-    c.wait_for("rejected a request from 127.0.0.1", Duration::from_secs(5));
-    let (ok, log) = c.wait(Duration::from_secs(120));
-    assert!(ok, "{log}");
-    assert!(
-        log.contains("0 duplicates dropped") || log.contains("duplicates dropped"),
-        "{log}"
+    c.wait_event_where(
+        "request.rejected",
+        |e| e["address"].as_str().unwrap().starts_with("127.0.0.1:"),
+        Duration::from_secs(5),
+    );
+    let done = c.wait(Duration::from_secs(120));
+    assert!(done.ok, "{}", done.text());
+    let finished = done.event("job.finished").expect("the job finished");
+    assert_eq!(
+        finished["rejected"], 5,
+        "the five bad submissions: {finished}"
     );
     w.wait(Duration::from_secs(30));
     assert_eq!(
@@ -194,11 +198,12 @@ fn a_duplicate_result_is_dropped_and_counted() {
             }
         }
     });
-    let (ok, log) = c.wait(Duration::from_secs(60));
-    assert!(ok, "{log}");
+    let done = c.wait(Duration::from_secs(60));
+    assert!(done.ok, "{}", done.text());
+    let finished = done.event("job.finished").expect("the job finished");
     assert!(
-        !log.contains(" 0 duplicates dropped"),
-        "duplicates must be counted: {log}"
+        finished["duplicates_dropped"].as_u64().unwrap() > 0,
+        "duplicates must be counted: {finished}"
     );
     assert_eq!(
         std::fs::read(dir.path().join("farm.exr")).unwrap(),
@@ -263,9 +268,10 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
         assert_eq!(merged, expected);
         assert!(job_done);
     });
-    let (ok, log) = c.wait(Duration::from_secs(60));
-    assert!(ok, "{log}");
-    assert!(log.contains("1 rejected"), "{log}");
+    let done = c.wait(Duration::from_secs(60));
+    assert!(done.ok, "{}", done.text());
+    let finished = done.event("job.finished").expect("the job finished");
+    assert_eq!(finished["rejected"], 1, "{finished}");
     assert_eq!(
         std::fs::read(dir.path().join("farm.exr")).unwrap(),
         reference_render(dir.path(), "2")

@@ -3,7 +3,7 @@
 
 mod common;
 
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 use common::*;
@@ -27,18 +27,16 @@ fn cornell_in(dir: &TempDir) -> std::path::PathBuf {
     dir.write(&refs)
 }
 
+/// `tessera render ARGS` in `dir`: its success and its log for a person.
 fn render(dir: &std::path::Path, args: &[&str]) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_tessera"))
-        .arg("render")
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let r = render_events(dir, args);
+    (r.ok, r.text())
+}
+
+fn render_events(dir: &std::path::Path, args: &[&str]) -> Exited {
+    let mut all = vec!["render"];
+    all.extend_from_slice(args);
+    run_tessera(dir, &all)
 }
 
 /// A small deterministic generator for the chaos schedule.
@@ -63,6 +61,8 @@ fn chaos_kills_change_no_byte() {
     let mut workers = vec![worker(dir.path(), &url, "1"), worker(dir.path(), &url, "1")];
     let mut rng = Lcg(20261214);
     let mut kills = (0, 0);
+    // Batches each restarted coordinator found in the journal.
+    let mut resumed = Vec::new();
     for _ in 0..5 {
         std::thread::sleep(Duration::from_secs_f64(0.4 + 1.2 * rng.next()));
         if rng.next() < 0.5 {
@@ -73,7 +73,13 @@ fn chaos_kills_change_no_byte() {
             let mut args = vec!["coordinator", "--listen", &listen, "-o", "farm.exr"];
             args.extend_from_slice(&job);
             c = Proc::start(&args, dir.path());
-            c.wait_for("coordinator listening on", Duration::from_secs(30));
+            let started = c.lines_until("listening", Duration::from_secs(30));
+            resumed.push(
+                started
+                    .iter()
+                    .find_map(|l| l.event("resumed"))
+                    .map_or(0, |e| e["batches"].as_u64().unwrap()),
+            );
         } else {
             let i = (rng.next() * workers.len() as f64) as usize;
             workers[i].kill();
@@ -81,12 +87,18 @@ fn chaos_kills_change_no_byte() {
             workers[i] = worker(dir.path(), &url, "1");
         }
     }
-    let (ok, log) = c.wait(Duration::from_secs(180));
-    assert!(ok, "the coordinator failed: {log}");
+    let done = c.wait(Duration::from_secs(180));
+    assert!(done.ok, "the coordinator failed: {}", done.text());
     // Workers told that the job is done exit; one that was reconnecting when the coordinator
     // finished keeps retrying (as a farm worker should) and is reaped here.
     drop(workers);
-    assert!(kills.0 + kills.1 == 5);
+    // The schedule killed both kinds of process, and a restarted coordinator carried on from
+    // batches its journal held.
+    assert!(kills.0 > 0 && kills.1 > 0, "kills {kills:?}");
+    assert!(
+        resumed.iter().any(|&b| b > 0),
+        "no restart resumed merged batches: {resumed:?}"
+    );
     let farm = std::fs::read(dir.path().join("farm.exr")).unwrap();
     assert_eq!(
         farm,
@@ -102,11 +114,13 @@ fn more_samples_later_equal_rendering_them_in_one_go() {
     let scene = scene.to_str().unwrap();
     let (ok, log) = render(dir.path(), &[scene, "--spp", "64", "-o", "grow.exr"]);
     assert!(ok, "{log}");
-    let (ok, log) = render(dir.path(), &[scene, "--spp", "256", "-o", "grow.exr"]);
-    assert!(ok, "{log}");
-    assert!(
-        log.contains("resumed: 256 batches came from the journal"),
-        "only the new batches render: {log}"
+    let grown = render_events(dir.path(), &[scene, "--spp", "256", "-o", "grow.exr"]);
+    assert!(grown.ok, "{}", grown.text());
+    assert_eq!(
+        grown.event("job.finished").unwrap()["resumed_batches"],
+        256,
+        "only the new batches render: {}",
+        grown.text()
     );
     let (ok, log) = render(dir.path(), &[scene, "--spp", "256", "-o", "direct.exr"]);
     assert!(ok, "{log}");
@@ -200,7 +214,8 @@ fn a_truncated_journal_recovers_and_a_flipped_byte_is_an_error() {
         ],
         dir.path(),
     );
-    let (ok, log) = c.wait(Duration::from_secs(30));
+    let exited = c.wait(Duration::from_secs(30));
+    let (ok, log) = (exited.ok, exited.text());
     assert!(!ok, "a damaged journal must not be used: {log}");
     assert!(
         log.contains("checksum mismatch") || log.contains("bad magic"),
@@ -211,10 +226,29 @@ fn a_truncated_journal_recovers_and_a_flipped_byte_is_an_error() {
     // Truncated mid-record (a torn write): recovered to the last whole record, with a warning;
     // the finished image equals an uninterrupted render.
     std::fs::write(&journal, &bytes[..bytes.len() - 1000]).unwrap();
-    let (c, url) = coordinator(dir.path(), &["--spp", "64"]);
+    let c = Proc::start(
+        &[
+            "coordinator",
+            "--listen",
+            "127.0.0.1:0",
+            "-o",
+            "farm.exr",
+            "--spp",
+            "64",
+        ],
+        dir.path(),
+    );
+    let started = c.lines_until("listening", Duration::from_secs(30));
+    assert!(
+        started
+            .iter()
+            .any(|l| l.event("journal.repaired").is_some()),
+        "the torn record is reported"
+    );
+    let url = url_of(started.last().unwrap().event("listening").unwrap());
     let w = worker(dir.path(), &url, "2");
-    let (ok, log) = c.wait(Duration::from_secs(120));
-    assert!(ok, "{log}");
+    let done = c.wait(Duration::from_secs(120));
+    assert!(done.ok, "{}", done.text());
     let _ = w.wait(Duration::from_secs(30));
     assert_eq!(
         std::fs::read(dir.path().join("farm.exr")).unwrap(),
@@ -260,17 +294,25 @@ fn sigterm_writes_the_current_image_and_the_same_command_resumes() {
             .unwrap()
             .success()
     );
-    let (ok, log) = r.wait(Duration::from_secs(30));
-    assert!(!ok, "an interrupted render exits non-zero");
-    assert!(log.contains("stopped: wrote the current image"), "{log}");
+    let stopped = r.wait(Duration::from_secs(30));
+    assert!(!stopped.ok, "an interrupted render exits non-zero");
+    assert!(stopped.event("job.stopped").is_some(), "{}", stopped.text());
     let partial = tessera_job::exr::read_rgb(&dir.path().join("t.exr")).unwrap();
     let counts = partial.samples.unwrap();
     assert!(
         counts.iter().any(|&n| n > 0) && counts.iter().any(|&n| n < 256),
         "a partial image with its sample counts"
     );
-    let (ok, log) = render(dir.path(), &["--spp", "256", "-o", "t.exr"]);
-    assert!(ok && log.contains("resumed"), "{log}");
+    let resumed = render_events(dir.path(), &["--spp", "256", "-o", "t.exr"]);
+    assert!(
+        resumed.ok
+            && resumed.event("job.finished").unwrap()["resumed_batches"]
+                .as_u64()
+                .unwrap()
+                > 0,
+        "{}",
+        resumed.text()
+    );
     assert_eq!(
         std::fs::read(dir.path().join("t.exr")).unwrap(),
         reference_render(dir.path(), "256")

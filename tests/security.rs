@@ -142,8 +142,8 @@ fn rogue_clients_merge_nothing_and_are_logged() {
         ],
         dir.path(),
     );
-    let (ok, log) = c.wait(Duration::from_secs(120));
-    assert!(ok, "{log}");
+    let done = c.wait(Duration::from_secs(120));
+    assert!(done.ok, "{}", done.text());
     let _ = w.wait(Duration::from_secs(30));
     assert_eq!(
         std::fs::read(dir.path().join("farm.exr")).unwrap(),
@@ -161,10 +161,15 @@ fn every_rejection_is_logged_with_the_address() {
         let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
         let _ = client.join(join("none")).await;
     });
-    c.wait_for(
-        "rejected a request from 127.0.0.1:",
-        Duration::from_secs(10),
+    let rejected = c.wait_event("request.rejected", Duration::from_secs(10));
+    assert!(
+        rejected["address"]
+            .as_str()
+            .unwrap()
+            .starts_with("127.0.0.1:"),
+        "{rejected}"
     );
+    assert_eq!(rejected["reason"], "missing or wrong token");
 }
 
 #[test]
@@ -182,37 +187,37 @@ fn a_non_loopback_listener_generates_a_token_and_refuses_tokenless_workers() {
         ],
         dir.path(),
     );
-    let listening = c.wait_for("coordinator listening on ", Duration::from_secs(30));
-    let port = listening
-        .split("listening on ")
-        .nth(1)
+    let generated = c.wait_event("token", Duration::from_secs(30));
+    assert_eq!(generated["generated"], true);
+    let listening = c.wait_event("listening", Duration::from_secs(30));
+    let port = listening["address"]
+        .as_str()
         .unwrap()
-        .split(':')
-        .nth(1)
-        .unwrap()
-        .to_string();
-    let line = c.wait_for(
-        "generated one; start workers with --token ",
-        Duration::from_secs(30),
-    );
-    let token = line
-        .split("--token ")
-        .nth(1)
-        .unwrap()
-        .split_whitespace()
+        .rsplit(':')
         .next()
         .unwrap()
         .to_string();
+    // The token is kept in the state folder, readable by its owner only.
+    let kept = dir.path().join("farm.exr.tessera/token");
+    assert_eq!(generated["token_file"], "farm.exr.tessera/token");
+    let token = std::fs::read_to_string(&kept).unwrap().trim().to_string();
     assert_eq!(token.len(), 32);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(&kept).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o600);
+    }
     let url = format!("http://127.0.0.1:{port}");
     let tokenless = Proc::start(
         &["worker", "--coordinator", &url, "--threads", "1"],
         dir.path(),
     );
-    let (ok, log) = tokenless.wait(Duration::from_secs(30));
+    let tokenless = tokenless.wait(Duration::from_secs(30));
     assert!(
-        !ok && log.contains("token"),
-        "a tokenless worker must be refused: {log}"
+        !tokenless.ok && tokenless.text().contains("token"),
+        "a tokenless worker must be refused: {}",
+        tokenless.text()
     );
     let w = Proc::start(
         &[
@@ -226,8 +231,8 @@ fn a_non_loopback_listener_generates_a_token_and_refuses_tokenless_workers() {
         ],
         dir.path(),
     );
-    let (ok, log) = c.wait(Duration::from_secs(120));
-    assert!(ok, "{log}");
+    let done = c.wait(Duration::from_secs(120));
+    assert!(done.ok, "{}", done.text());
     let _ = w.wait(Duration::from_secs(30));
 }
 
@@ -267,10 +272,10 @@ fn tls_workers_render_the_same_bytes() {
         ],
         dir.path(),
     );
-    let (ok, log) = c.wait(Duration::from_secs(120));
-    assert!(ok, "{log}");
-    let (ok, log) = w.wait(Duration::from_secs(30));
-    assert!(ok, "{log}");
+    let done = c.wait(Duration::from_secs(120));
+    assert!(done.ok, "{}", done.text());
+    let w = w.wait(Duration::from_secs(30));
+    assert!(w.ok, "{}", w.text());
     assert_eq!(
         std::fs::read(dir.path().join("farm.exr")).unwrap(),
         reference_render(dir.path(), "4")

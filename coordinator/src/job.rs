@@ -25,6 +25,8 @@ use tessera_job::sums::{SumsError, decode_sums_into};
 
 use tessera_job::{BatchId, Plan};
 
+use crate::events::Event;
+
 /// How much work one lease aims to hold, at the worker's measured throughput.
 pub const LEASE_TARGET: Duration = Duration::from_millis(1500);
 /// A worker that has not called for this long is lost; its leases expire.
@@ -76,6 +78,34 @@ pub struct LeaseOutcome {
     pub job_done: bool,
 }
 
+/// A worker as the coordinator sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorkerStatus {
+    pub id: String,
+    pub name: String,
+    pub address: String,
+    pub threads: u32,
+    /// Its own measure of its rendering throughput, camera samples per second (0: not yet).
+    pub samples_per_second: f64,
+    /// Batches it holds a lease on.
+    pub batches_held: usize,
+    /// Seconds since its last call.
+    pub silent_secs: f64,
+}
+
+/// Where the job stands.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobStatus {
+    pub samples_done: u64,
+    pub total_samples: u64,
+    /// Samples that were in the film when the job started (a resume).
+    pub resumed_samples: u64,
+    pub batch_count: usize,
+    pub counters: JobCounters,
+    pub complete: bool,
+    pub workers: Vec<WorkerStatus>,
+}
+
 /// Counters for the report.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct JobCounters {
@@ -107,10 +137,12 @@ pub struct JobState {
     next_worker: u64,
     counters: JobCounters,
     stats: PathStats,
-    /// Log lines for the caller to print (joins, losses, expiries, rejections).
-    events: Vec<String>,
+    /// What happened, for the caller to publish (joins, losses, expiries, rejections).
+    events: Vec<Event>,
     /// Samples of the whole job (every pixel × spp), fixed by the plan.
     total_samples: u64,
+    /// Samples already in the film when the job started.
+    resumed_samples: u64,
     /// One batch's decoded sums, reused from submission to submission.
     scratch: Vec<PixelSum>,
 }
@@ -150,6 +182,7 @@ impl JobState {
             stats: PathStats::default(),
             events: Vec::new(),
             total_samples: plan_total,
+            resumed_samples: counters.samples_merged,
             scratch: Vec::new(),
         }
     }
@@ -237,8 +270,45 @@ impl JobState {
         self.workers.values().all(|w| w.told_done)
     }
 
-    pub fn take_events(&mut self) -> Vec<String> {
+    pub fn take_events(&mut self) -> Vec<Event> {
         std::mem::take(&mut self.events)
+    }
+
+    /// The progress event of the moment.
+    pub fn progress(&self) -> Event {
+        Event::Progress {
+            samples_done: self.counters.samples_merged,
+            total: self.total_samples,
+            resumed: self.resumed_samples,
+            workers: self.workers.len(),
+        }
+    }
+
+    /// Where the job stands at `now`, with every worker.
+    pub fn status(&self, now: Instant) -> JobStatus {
+        let mut workers: Vec<WorkerStatus> = self
+            .workers
+            .iter()
+            .map(|(id, w)| WorkerStatus {
+                id: id.clone(),
+                name: w.name.clone(),
+                address: w.address.clone(),
+                threads: w.threads,
+                samples_per_second: w.samples_per_second,
+                batches_held: w.leased.len(),
+                silent_secs: now.saturating_duration_since(w.last_seen).as_secs_f64(),
+            })
+            .collect();
+        workers.sort_by(|a, b| a.id.cmp(&b.id));
+        JobStatus {
+            samples_done: self.counters.samples_merged,
+            total_samples: self.total_samples,
+            resumed_samples: self.resumed_samples,
+            batch_count: self.plan.batch_count(),
+            counters: self.counters,
+            complete: self.is_complete(),
+            workers,
+        }
     }
 
     /// A new worker joins; returns its id, or refuses it when [`crate::MAX_WORKERS`] are joined.
@@ -255,8 +325,12 @@ impl JobState {
         let name: String = name.chars().take(128).collect();
         let id = format!("w{}", self.next_worker);
         self.next_worker += 1;
-        self.events
-            .push(format!("worker {id} ({name}, {address}) joined"));
+        self.events.push(Event::WorkerJoined {
+            worker: id.clone(),
+            name: name.clone(),
+            address: address.to_string(),
+            threads: threads.max(1),
+        });
         self.workers.insert(
             id.clone(),
             Worker {
@@ -445,10 +519,10 @@ impl JobState {
             }
         }
         if self.release(worker, &HashSet::from([batch])) > 0 {
-            self.events.push(format!(
-                "batch (tile {}, pass {}) is back in the queue after {worker}'s bad result",
-                batch.tile, batch.pass
-            ));
+            self.events.push(Event::BatchRequeued {
+                batch,
+                worker: worker.to_string(),
+            });
         }
     }
 
@@ -459,20 +533,12 @@ impl JobState {
             .remove(worker)
             .ok_or_else(|| RequestError::UnknownWorker(worker.to_string()))?;
         let requeued = self.release(worker, &w.leased);
-        self.events.push(format!(
-            "worker {worker} ({}) left ({}){}",
-            w.name,
-            if reason.is_empty() {
-                "no reason given"
-            } else {
-                reason
-            },
-            if requeued > 0 {
-                format!("; {requeued} batches back in the queue")
-            } else {
-                String::new()
-            }
-        ));
+        self.events.push(Event::WorkerLeft {
+            worker: worker.to_string(),
+            name: w.name,
+            reason: reason.chars().take(256).collect(),
+            requeued,
+        });
         Ok(())
     }
 
@@ -513,13 +579,14 @@ impl JobState {
             if w.told_done {
                 continue;
             }
-            self.events.push(format!(
-                "worker {id} ({}, {}) lost: silent for {:.1} s; {} leases expired, {requeued} batches back in the queue",
-                w.name,
-                w.address,
-                now.duration_since(w.last_seen).as_secs_f64(),
-                w.leased.len()
-            ));
+            self.events.push(Event::WorkerLost {
+                worker: id.clone(),
+                name: w.name,
+                address: w.address,
+                silent_secs: now.duration_since(w.last_seen).as_secs_f64(),
+                leases_expired: w.leased.len(),
+                requeued,
+            });
         }
     }
 }
@@ -588,7 +655,7 @@ mod tests {
         assert!(
             s.take_events()
                 .iter()
-                .any(|e| e.contains("back in the queue"))
+                .any(|e| matches!(e, Event::BatchRequeued { batch, .. } if *batch == b1))
         );
         assert_eq!(
             s.submit(&w, b1, &bytes, PathStats::default(), t),
@@ -622,7 +689,11 @@ mod tests {
         let lease_a = s.lease(&a, 0.0, 0, t).unwrap();
         s.heartbeat(&b, t + WORKER_TIMEOUT).unwrap();
         s.expire(t + WORKER_TIMEOUT + Duration::from_millis(1));
-        assert!(s.take_events().iter().any(|e| e.contains("lost")));
+        assert!(
+            s.take_events()
+                .iter()
+                .any(|e| matches!(e, Event::WorkerLost { worker, .. } if *worker == a))
+        );
         let lease_b = s.lease(&b, 0.0, 0, t + WORKER_TIMEOUT).unwrap();
         assert_eq!(
             lease_b.batches, lease_a.batches,

@@ -1,9 +1,12 @@
 //! tessera's coordinator: plans a job as tiles × sample batches, leases batches to workers over
 //! gRPC, merges their sample sums and writes the EXR when the job is complete.
 //!
-//! `run(listener, config, reporter, shutdown)` is the whole service; `main` only parses
-//! arguments and passes Ctrl-C as `shutdown`.
+//! [`Coordinator::start`] opens the job (resuming its journal); [`Coordinator::handle`] reads
+//! its state while it runs; [`Coordinator::serve`] is the whole service until the job is done
+//! or `shutdown` resolves. What happens is published as typed [`Event`]s. `main` only parses
+//! arguments, sets up logging and passes Ctrl-C as `shutdown`.
 
+pub mod events;
 pub mod job;
 pub mod journal;
 mod service;
@@ -21,18 +24,13 @@ use tessera_proto::coordinator_server::CoordinatorServer;
 use tokio::net::TcpListener;
 use tonic::transport::server::TcpIncoming;
 
-pub use job::{JobCounters, JobState};
+pub use events::{Event, Events, Severity};
+pub use job::{JobCounters, JobState, JobStatus, WorkerStatus};
 use journal::{Journal, JournalWriter};
 pub use journal::{JournalError, JournalHeader};
+
 /// How long a finished job keeps answering so that workers learn it is done.
 const DONE_GRACE: Duration = Duration::from_secs(3);
-
-/// Where a coordinator's log lines and progress go (the CLI draws a progress bar).
-pub trait Reporter: Send + Sync {
-    fn log(&self, line: &str);
-    /// Samples merged so far, of `total`, with `workers` connected.
-    fn progress(&self, samples_done: u64, total: u64, workers: usize);
-}
 
 /// One job: what to render and where the image goes.
 #[derive(Clone, Debug)]
@@ -79,6 +77,34 @@ pub fn generate_token() -> std::io::Result<String> {
     Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
+/// The file in a state folder that keeps a generated token.
+pub const TOKEN_FILE: &str = "token";
+
+/// The token kept in `state_dir`'s [`TOKEN_FILE`], or a new one written there (readable by
+/// its owner only), so a restarted coordinator accepts the workers it had. Returns the token
+/// and whether it was generated now.
+pub fn persistent_token(state_dir: &std::path::Path) -> std::io::Result<(String, bool)> {
+    let path = state_dir.join(TOKEN_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(t) if !t.trim().is_empty() => return Ok((t.trim().to_string(), false)),
+        Ok(_) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e),
+    }
+    std::fs::create_dir_all(state_dir)?;
+    let token = generate_token()?;
+    exr::write_atomically(&path, |w| {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            w.get_ref()
+                .set_permissions(std::fs::Permissions::from_mode(0o600))?;
+        }
+        std::io::Write::write_all(w, format!("{token}\n").as_bytes())
+    })?;
+    Ok((token, true))
+}
+
 /// The most workers a coordinator keeps at once: joins beyond are refused, so a flood of joins
 /// cannot grow its memory (silent workers are dropped after `WORKER_TIMEOUT`).
 pub const MAX_WORKERS: usize = 4096;
@@ -96,6 +122,7 @@ pub fn default_state_dir(output: &std::path::Path) -> PathBuf {
 /// What a run did.
 #[derive(Clone, Debug)]
 pub struct JobSummary {
+    pub job_id: String,
     /// False when the run was shut down before the job completed (no image written).
     pub complete: bool,
     /// From the start of the run to the last batch merged (or to the shutdown).
@@ -165,17 +192,16 @@ fn resume(
     config: &JobConfig,
     spec: &JobSpec,
     plan: &mut Plan,
-    reporter: &dyn Reporter,
+    events: &Events,
 ) -> Result<(Option<Journal>, Film, HashSet<BatchId>), CoordinatorError> {
     let mut film = Film::new(config.width, config.height);
     let mut merged = HashSet::new();
     let Some(dir) = &config.state_dir else {
         return Ok((None, film, merged));
     };
-    let header = JournalHeader::from(spec);
     let (journal, recovered) = Journal::open(
         dir,
-        header,
+        JournalHeader::from(spec),
         config.width,
         config.height,
         &plan.tiles,
@@ -183,7 +209,10 @@ fn resume(
     )?;
     if let Some(r) = recovered {
         if let Some(w) = &r.warning {
-            reporter.log(&format!("warning: journal {}: {w}", dir.display()));
+            events(Event::JournalRepaired {
+                state_dir: dir.clone(),
+                message: w.clone(),
+            });
         }
         let most = r.covered.values().copied().max().unwrap_or(0);
         for (b, end) in &r.covered {
@@ -200,12 +229,11 @@ fn resume(
             }
         }
         film = r.film;
-        reporter.log(&format!(
-            "resuming from {}: {} batches already merged ({} records)",
-            dir.display(),
-            merged.len(),
-            r.records
-        ));
+        events(Event::Resumed {
+            state_dir: dir.clone(),
+            batches: merged.len(),
+            records: r.records,
+        });
     }
     Ok((Some(journal), film, merged))
 }
@@ -235,160 +263,239 @@ async fn checkpoint(
     Ok(())
 }
 
-/// Serve one job on `listener` until it is complete (the EXR written, workers told) or
-/// `shutdown` resolves (the current image written, the journal kept for a resume).
-pub async fn run(
-    listener: TcpListener,
+/// A read handle on a running coordinator's state.
+#[derive(Clone)]
+pub struct Handle {
+    state: Arc<Mutex<JobState>>,
+    job_id: String,
+}
+
+impl Handle {
+    /// The job's id.
+    pub fn job_id(&self) -> &str {
+        &self.job_id
+    }
+
+    /// Where the job stands now, with every connected worker.
+    pub fn status(&self) -> JobStatus {
+        self.state
+            .lock()
+            .expect("state lock")
+            .status(Instant::now())
+    }
+}
+
+/// One job, opened and ready to serve.
+pub struct Coordinator {
     config: JobConfig,
-    reporter: Arc<dyn Reporter>,
-    shutdown: impl Future<Output = ()>,
-) -> Result<JobSummary, CoordinatorError> {
-    check(&config)?;
-    let start = Instant::now();
-    let spec = config.spec();
-    let bundle_hash = spec.bundle_hash;
-    let mut plan = Plan::new(
-        config.width,
-        config.height,
-        config.tile_size,
-        config.settings.spp,
-        config.batch_spp,
-    );
-    let (journal, film, merged_before) = resume(&config, &spec, &mut plan, reporter.as_ref())?;
-    let resumed_batches = merged_before.len() as u64;
-    let state = Arc::new(Mutex::new(JobState::new(plan, film, &merged_before)));
-    let journal = journal.map(JournalWriter::start);
-    let failure = Arc::new(Mutex::new(None::<String>));
-    let merged = Arc::new(tokio::sync::Notify::new());
-    let job = tessera_proto::Job {
-        job_id: spec.id(),
-        bundle_hash: bundle_hash.to_vec(),
-        settings: Some((&config.settings).into()),
-        tile_size: config.tile_size,
-        batch_spp: config.batch_spp,
-        estimator_version: tessera_job::ESTIMATOR_VERSION,
-    };
-    let max_message = (config.tile_size as usize).pow(2) * tessera_proto::MAX_SUM_BYTES_PER_PIXEL
-        + tessera_proto::SUBMIT_BYTES_TARGET
-        + (1 << 20);
-    let service = service::CoordinatorService {
-        state: state.clone(),
-        bundle: Arc::new(config.bundle.clone()),
-        bundle_hash,
-        job,
-        reporter: reporter.clone(),
-        merged: merged.clone(),
-        journal: journal.clone(),
-        failure: failure.clone(),
-    };
-    let server = CoordinatorServer::new(service)
-        .max_decoding_message_size(max_message)
-        .max_encoding_message_size(config.bundle.size() + (1 << 20));
-    let tokens = TokenCheck::new(config.token.as_deref());
-    let auth_log = reporter.clone();
-    let server = tonic::service::interceptor::InterceptedService::new(
-        server,
-        move |request: tonic::Request<()>| {
-            if tokens.allows(&request) {
-                Ok(request)
-            } else {
-                let address = request
-                    .remote_addr()
-                    .map_or_else(|| "unknown address".to_string(), |a| a.to_string());
-                auth_log.log(&format!(
-                    "rejected a request from {address}: missing or wrong token"
-                ));
+    spec: JobSpec,
+    state: Arc<Mutex<JobState>>,
+    journal: Option<JournalWriter>,
+    resumed_batches: u64,
+    events: Events,
+    start: Instant,
+}
+
+impl Coordinator {
+    /// Check the job and open it: resume its journal if it has one (publishing what it found).
+    pub fn start(config: JobConfig, events: Events) -> Result<Coordinator, CoordinatorError> {
+        check(&config)?;
+        let start = Instant::now();
+        let spec = config.spec();
+        let mut plan = Plan::new(
+            config.width,
+            config.height,
+            config.tile_size,
+            config.settings.spp,
+            config.batch_spp,
+        );
+        let (journal, film, merged_before) = resume(&config, &spec, &mut plan, &events)?;
+        let state = Arc::new(Mutex::new(JobState::new(plan, film, &merged_before)));
+        Ok(Coordinator {
+            journal: journal.map(JournalWriter::start),
+            resumed_batches: merged_before.len() as u64,
+            config,
+            spec,
+            state,
+            events,
+            start,
+        })
+    }
+
+    pub fn handle(&self) -> Handle {
+        Handle {
+            state: self.state.clone(),
+            job_id: self.spec.id(),
+        }
+    }
+
+    /// Serve the job on `listener` until it is complete (the EXR written, workers told) or
+    /// `shutdown` resolves (the current image written, the journal kept for a resume).
+    pub async fn serve(
+        self,
+        listener: TcpListener,
+        shutdown: impl Future<Output = ()>,
+    ) -> Result<JobSummary, CoordinatorError> {
+        let Coordinator {
+            config,
+            spec,
+            state,
+            journal,
+            resumed_batches,
+            events,
+            start,
+        } = self;
+        let failure = Arc::new(Mutex::new(None::<String>));
+        let merged = Arc::new(tokio::sync::Notify::new());
+        let bundle_hash = spec.bundle_hash;
+        let job = tessera_proto::Job {
+            job_id: spec.id(),
+            bundle_hash: bundle_hash.to_vec(),
+            settings: Some((&config.settings).into()),
+            tile_size: config.tile_size,
+            batch_spp: config.batch_spp,
+            estimator_version: tessera_job::ESTIMATOR_VERSION,
+        };
+        let max_message = (config.tile_size as usize).pow(2)
+            * tessera_proto::MAX_SUM_BYTES_PER_PIXEL
+            + tessera_proto::SUBMIT_BYTES_TARGET
+            + (1 << 20);
+        let service = service::CoordinatorService {
+            state: state.clone(),
+            bundle: Arc::new(config.bundle.clone()),
+            bundle_hash,
+            job,
+            events: events.clone(),
+            merged: merged.clone(),
+            journal: journal.clone(),
+            failure: failure.clone(),
+        };
+        let server = CoordinatorServer::new(service)
+            .max_decoding_message_size(max_message)
+            .max_encoding_message_size(config.bundle.size() + (1 << 20));
+        let tokens = TokenCheck::new(config.token.as_deref());
+        let auth_events = events.clone();
+        let server = tonic::service::interceptor::InterceptedService::new(
+            server,
+            move |request: tonic::Request<()>| {
+                if tokens.allows(&request) {
+                    return Ok(request);
+                }
+                auth_events(Event::RequestRejected {
+                    address: request
+                        .remote_addr()
+                        .map_or_else(|| "unknown address".to_string(), |a| a.to_string()),
+                    reason: "missing or wrong token".into(),
+                });
                 Err(tonic::Status::unauthenticated(
                     "missing or wrong token (pass --token or set TESSERA_TOKEN)",
                 ))
-            }
-        },
-    );
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
-    let mut builder = tonic::transport::Server::builder()
-        .concurrency_limit_per_connection(64)
-        .max_concurrent_streams(Some(128))
-        .timeout(Duration::from_secs(60));
-    if let Some((cert, key)) = &config.tls {
-        let identity = tonic::transport::Identity::from_pem(cert, key);
-        builder = builder
-            .tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))
-            .map_err(|e| CoordinatorError::Config(format!("TLS: {e}")))?;
-    }
-    let serving = tokio::spawn(builder.add_service(server).serve_with_incoming_shutdown(
-        incoming,
-        async {
-            let _ = stopped.await;
-        },
-    ));
+            },
+        );
+        let address = listener.local_addr()?;
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
+        let mut builder = tonic::transport::Server::builder()
+            .concurrency_limit_per_connection(64)
+            .max_concurrent_streams(Some(128))
+            .timeout(Duration::from_secs(60));
+        if let Some((cert, key)) = &config.tls {
+            let identity = tonic::transport::Identity::from_pem(cert, key);
+            builder = builder
+                .tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))
+                .map_err(|e| CoordinatorError::Config(format!("TLS: {e}")))?;
+        }
+        let serving = tokio::spawn(builder.add_service(server).serve_with_incoming_shutdown(
+            incoming,
+            async {
+                let _ = stopped.await;
+            },
+        ));
+        events(Event::Listening {
+            address,
+            job_id: spec.id(),
+        });
 
-    // Wait for completion, expiring the leases of silent workers and checkpointing as time
-    // passes.
-    tokio::pin!(shutdown);
-    let mut tick = tokio::time::interval(Duration::from_millis(250));
-    let mut next_checkpoint = config.checkpoint.map(|d| Instant::now() + d);
-    let outcome: Result<bool, CoordinatorError> = loop {
-        if let Some(e) = failure.lock().expect("failure lock").clone() {
-            break Err(CoordinatorError::Persistence(e));
-        }
-        if state.lock().expect("state lock").is_complete() {
-            break Ok(true);
-        }
-        tokio::select! {
-            _ = merged.notified() => {}
-            _ = tick.tick() => {
-                {
-                    let mut s = state.lock().expect("state lock");
-                    s.expire(Instant::now());
-                    for e in s.take_events() {
-                        reporter.log(&e);
-                    }
-                }
-                if let (Some(at), Some(every)) = (next_checkpoint, config.checkpoint)
-                    && Instant::now() >= at
-                {
-                    if let Err(e) = checkpoint(&state, journal.as_ref(), &config.output).await {
-                        break Err(e);
-                    }
-                    next_checkpoint = Some(Instant::now() + every);
-                }
+        // Wait for completion, expiring the leases of silent workers and checkpointing as time
+        // passes.
+        tokio::pin!(shutdown);
+        let mut tick = tokio::time::interval(Duration::from_millis(250));
+        let mut next_checkpoint = config.checkpoint.map(|d| Instant::now() + d);
+        let outcome: Result<bool, CoordinatorError> = loop {
+            if let Some(e) = failure.lock().expect("failure lock").clone() {
+                break Err(CoordinatorError::Persistence(e));
             }
-            _ = &mut shutdown => break Ok(false),
+            if state.lock().expect("state lock").is_complete() {
+                break Ok(true);
+            }
+            tokio::select! {
+                _ = merged.notified() => {}
+                _ = tick.tick() => {
+                    let lost = {
+                        let mut s = state.lock().expect("state lock");
+                        s.expire(Instant::now());
+                        s.take_events()
+                    };
+                    lost.into_iter().for_each(|e| events(e));
+                    if let (Some(at), Some(every)) = (next_checkpoint, config.checkpoint)
+                        && Instant::now() >= at
+                    {
+                        if let Err(e) = checkpoint(&state, journal.as_ref(), &config.output).await {
+                            break Err(e);
+                        }
+                        next_checkpoint = Some(Instant::now() + every);
+                    }
+                }
+                _ = &mut shutdown => break Ok(false),
+            }
+        };
+        let seconds = start.elapsed().as_secs_f64();
+        let complete = match outcome {
+            Ok(complete) => complete,
+            Err(e) => {
+                let _ = stop.send(());
+                let _ = serving.await;
+                return Err(e);
+            }
+        };
+        // The final image, or on shutdown the current one; the journal compacted either way.
+        let written = checkpoint(&state, journal.as_ref(), &config.output).await;
+        if written.is_ok() && complete {
+            // Keep answering for a moment so connected workers learn that the job is done.
+            let deadline = Instant::now() + DONE_GRACE;
+            while Instant::now() < deadline && !state.lock().expect("state lock").all_told_done() {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
         }
-    };
-    let seconds = start.elapsed().as_secs_f64();
-    let complete = match outcome {
-        Ok(complete) => complete,
-        Err(e) => {
-            let _ = stop.send(());
-            let _ = serving.await;
-            return Err(e);
-        }
-    };
-    // The final image, or on shutdown the current one; the journal compacted either way.
-    let written = checkpoint(&state, journal.as_ref(), &config.output).await;
-    if written.is_ok() && complete {
-        // Keep answering for a moment so connected workers learn that the job is done.
-        let deadline = Instant::now() + DONE_GRACE;
-        while Instant::now() < deadline && !state.lock().expect("state lock").all_told_done() {
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
+        let _ = stop.send(());
+        serving
+            .await
+            .map_err(|e| std::io::Error::other(e.to_string()))??;
+        written?;
+        let s = state.lock().expect("state lock");
+        Ok(JobSummary {
+            job_id: spec.id(),
+            complete,
+            seconds,
+            resumed_batches,
+            samples_done: s.counters().samples_merged,
+            total_samples: s.total_samples(),
+            counters: s.counters(),
+            stats: s.stats(),
+            output: config.output,
+        })
     }
-    let _ = stop.send(());
-    serving
+}
+
+/// [`Coordinator::start`] then [`Coordinator::serve`]: one job, served until it is done or
+/// `shutdown` resolves.
+pub async fn run(
+    listener: TcpListener,
+    config: JobConfig,
+    events: Events,
+    shutdown: impl Future<Output = ()>,
+) -> Result<JobSummary, CoordinatorError> {
+    Coordinator::start(config, events)?
+        .serve(listener, shutdown)
         .await
-        .map_err(|e| std::io::Error::other(e.to_string()))??;
-    written?;
-    let s = state.lock().expect("state lock");
-    Ok(JobSummary {
-        complete,
-        seconds,
-        resumed_batches,
-        samples_done: s.counters().samples_merged,
-        total_samples: s.total_samples(),
-        counters: s.counters(),
-        stats: s.stats(),
-        output: config.output,
-    })
 }

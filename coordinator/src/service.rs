@@ -14,7 +14,7 @@ use tessera_proto::{
 };
 use tonic::{Request, Response, Status};
 
-use crate::Reporter;
+use crate::events::{Event, Events};
 use crate::job::{JobState, RequestError, SubmitOutcome};
 use crate::journal::{Coverage, JournalWriter};
 
@@ -26,7 +26,7 @@ pub struct CoordinatorService {
     pub(crate) bundle: Arc<Bundle>,
     pub(crate) bundle_hash: [u8; 32],
     pub(crate) job: Job,
-    pub(crate) reporter: Arc<dyn Reporter>,
+    pub(crate) events: Events,
     /// Woken whenever a batch is merged (the run loop checks for completion) or the journal
     /// fails.
     pub(crate) merged: Arc<tokio::sync::Notify>,
@@ -44,7 +44,7 @@ fn peer<T>(r: &Request<T>) -> String {
 impl CoordinatorService {
     fn flush_events(&self, state: &mut JobState) {
         for e in state.take_events() {
-            self.reporter.log(&e);
+            (self.events)(e);
         }
     }
 
@@ -54,8 +54,10 @@ impl CoordinatorService {
             _ => Status::invalid_argument(e.to_string()),
         };
         if !matches!(e, RequestError::UnknownWorker(_)) {
-            self.reporter
-                .log(&format!("rejected a request from {address}: {e}"));
+            (self.events)(Event::RequestRejected {
+                address: address.to_string(),
+                reason: e.to_string(),
+            });
         }
         status
     }
@@ -80,8 +82,10 @@ impl Coordinator for CoordinatorService {
             None
         };
         if let Some(message) = mismatch {
-            self.reporter
-                .log(&format!("refused a worker at {address}: {message}"));
+            (self.events)(Event::WorkerRefused {
+                address,
+                reason: message.clone(),
+            });
             return Err(Status::failed_precondition(message));
         }
         let mut state = self.state.lock().expect("state lock");
@@ -114,9 +118,10 @@ impl Coordinator for CoordinatorService {
                 .map_err(|e| self.status(e, &address))?;
         }
         if r.bundle_hash != self.bundle_hash {
-            self.reporter.log(&format!(
-                "refused a bundle request from {address}: unknown content hash"
-            ));
+            (self.events)(Event::RequestRejected {
+                address,
+                reason: "a bundle request for an unknown content hash".into(),
+            });
             return Err(Status::not_found("no bundle with that content hash"));
         }
         Ok(Response::new(FetchBundleReply::from(self.bundle.as_ref())))
@@ -178,8 +183,10 @@ impl Coordinator for CoordinatorService {
                 r.batches.len(),
                 tessera_proto::MAX_BATCHES_PER_SUBMIT
             );
-            self.reporter
-                .log(&format!("rejected a request from {address}: {message}"));
+            (self.events)(Event::RequestRejected {
+                address,
+                reason: message.clone(),
+            });
             return Err(Status::invalid_argument(message));
         }
         let mut merged = Vec::with_capacity(r.batches.len());
@@ -222,12 +229,8 @@ impl Coordinator for CoordinatorService {
                 }
                 merged.push(outcome == SubmitOutcome::Merged);
             }
-            self.reporter.progress(
-                state.counters().samples_merged,
-                state.total_samples(),
-                state.worker_count(),
-            );
             self.flush_events(&mut state);
+            (self.events)(state.progress());
             state.is_complete()
         };
         if merged.iter().any(|m| *m) {

@@ -135,16 +135,74 @@ pub fn image_mean(film: &Film) -> ([f64; 3], [f64; 3]) {
     (mean, var.map(f64::sqrt))
 }
 
-/// A child process killed and reaped on drop, with its stderr lines forwarded to a channel.
+/// A log line of a tessera process started with `--log-format json`: its event name and
+/// fields, parsed (lines that are not JSON, e.g. a panic's, are kept as text).
+#[derive(Clone, Debug)]
+pub enum Line {
+    Event(serde_json::Value),
+    Text(String),
+}
+
+impl Line {
+    fn parse(line: String) -> Line {
+        match serde_json::from_str::<serde_json::Value>(&line) {
+            Ok(v) if v.get("event").is_some() => Line::Event(v),
+            _ => Line::Text(line),
+        }
+    }
+
+    /// The event's fields if it is event `kind`.
+    pub fn event(&self, kind: &str) -> Option<&serde_json::Value> {
+        match self {
+            Line::Event(v) if v["event"] == kind => Some(v),
+            _ => None,
+        }
+    }
+
+    /// The line for a person: the event's message, or the text.
+    pub fn message(&self) -> String {
+        match self {
+            Line::Event(v) => v["message"].as_str().unwrap_or_default().to_string(),
+            Line::Text(t) => t.clone(),
+        }
+    }
+}
+
+/// What a process wrote to stderr before it exited.
+pub struct Exited {
+    pub ok: bool,
+    pub lines: Vec<Line>,
+}
+
+impl Exited {
+    /// The first event `kind`, if any.
+    pub fn event(&self, kind: &str) -> Option<&serde_json::Value> {
+        self.lines.iter().find_map(|l| l.event(kind))
+    }
+
+    /// Every line for a person, joined (for assertion messages and error texts).
+    pub fn text(&self) -> String {
+        self.lines
+            .iter()
+            .map(Line::message)
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+}
+
+/// A child process killed and reaped on drop, logging JSON events whose lines are forwarded to
+/// a channel.
 pub struct Proc {
     pub child: Child,
-    lines: mpsc::Receiver<String>,
+    lines: mpsc::Receiver<Line>,
 }
 
 impl Proc {
+    /// `tessera ARGS --log-format json` in `dir`.
     pub fn start(args: &[&str], dir: &Path) -> Proc {
         let mut child = Command::new(env!("CARGO_BIN_EXE_tessera"))
             .args(args)
+            .args(["--log-format", "json"])
             .current_dir(dir)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -155,7 +213,7 @@ impl Proc {
         let (tx, lines) = mpsc::channel();
         std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
+                if tx.send(Line::parse(line)).is_err() {
                     break;
                 }
             }
@@ -163,27 +221,61 @@ impl Proc {
         Proc { child, lines }
     }
 
-    /// Wait for a stderr line containing `needle`; returns it.
-    pub fn wait_for(&self, needle: &str, timeout: Duration) -> String {
+    /// Wait for event `kind` whose fields satisfy `test`; returns its fields.
+    pub fn wait_event_where(
+        &self,
+        kind: &str,
+        test: impl Fn(&serde_json::Value) -> bool,
+        timeout: Duration,
+    ) -> serde_json::Value {
         let deadline = Instant::now() + timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.lines.recv_timeout(left) {
-                Ok(line) if line.contains(needle) => return line,
-                Ok(_) => {}
-                Err(_) => panic!("no line containing {needle:?} within {timeout:?}"),
+                Ok(line) => {
+                    if let Some(v) = line.event(kind).filter(|v| test(v)) {
+                        return v.clone();
+                    }
+                }
+                Err(_) => panic!("no event {kind:?} within {timeout:?}"),
             }
         }
     }
 
+    /// Every line up to and including the first event `kind`.
+    pub fn lines_until(&self, kind: &str, timeout: Duration) -> Vec<Line> {
+        let deadline = Instant::now() + timeout;
+        let mut out = Vec::new();
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(line) => {
+                    let last = line.event(kind).is_some();
+                    out.push(line);
+                    if last {
+                        return out;
+                    }
+                }
+                Err(_) => panic!("no event {kind:?} within {timeout:?}"),
+            }
+        }
+    }
+
+    /// Wait for event `kind`; returns its fields.
+    pub fn wait_event(&self, kind: &str, timeout: Duration) -> serde_json::Value {
+        self.wait_event_where(kind, |_| true, timeout)
+    }
+
     /// Wait for the process to exit; returns its success and remaining stderr.
-    pub fn wait(mut self, timeout: Duration) -> (bool, String) {
+    pub fn wait(mut self, timeout: Duration) -> Exited {
         let deadline = Instant::now() + timeout;
         loop {
             if let Some(status) = self.child.try_wait().unwrap() {
                 std::thread::sleep(Duration::from_millis(50));
-                let rest: Vec<String> = self.lines.try_iter().collect();
-                return (status.success(), rest.join("\n"));
+                return Exited {
+                    ok: status.success(),
+                    lines: self.lines.try_iter().collect(),
+                };
             }
             assert!(
                 Instant::now() < deadline,
@@ -205,21 +297,36 @@ impl Drop for Proc {
     }
 }
 
+/// Run `tessera ARGS --log-format json` in `dir` to the end.
+pub fn run_tessera(dir: &Path, args: &[&str]) -> Exited {
+    let out = Command::new(env!("CARGO_BIN_EXE_tessera"))
+        .args(args)
+        .args(["--log-format", "json"])
+        .current_dir(dir)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    Exited {
+        ok: out.status.success(),
+        lines: String::from_utf8_lossy(&out.stderr)
+            .lines()
+            .map(|l| Line::parse(l.to_string()))
+            .collect(),
+    }
+}
+
 /// Start a coordinator on 127.0.0.1:0; returns it and its URL.
 pub fn coordinator(dir: &Path, extra: &[&str]) -> (Proc, String) {
     let mut args = vec!["coordinator", "--listen", "127.0.0.1:0", "-o", "farm.exr"];
     args.extend_from_slice(extra);
     let c = Proc::start(&args, dir);
-    let line = c.wait_for("coordinator listening on ", Duration::from_secs(30));
-    let addr = line
-        .split("listening on ")
-        .nth(1)
-        .unwrap()
-        .split(':')
-        .take(2)
-        .collect::<Vec<_>>()
-        .join(":");
-    (c, format!("http://{addr}"))
+    let url = url_of(&c.wait_event("listening", Duration::from_secs(30)));
+    (c, url)
+}
+
+/// `http://ADDRESS` of a `listening` event.
+pub fn url_of(listening: &serde_json::Value) -> String {
+    format!("http://{}", listening["address"].as_str().unwrap())
 }
 
 pub fn worker(dir: &Path, url: &str, threads: &str) -> Proc {

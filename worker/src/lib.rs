@@ -11,6 +11,9 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+pub mod events;
+
+pub use events::{Event, Events, Severity};
 use tessera_job::sums::encode_sums;
 use tessera_job::{Bundle, ESTIMATOR_VERSION, PathStats, RenderSettings, WorkItem};
 use tessera_proto::auth::TokenInterceptor;
@@ -49,8 +52,8 @@ pub struct WorkerConfig {
     pub threads: usize,
     /// A name for the coordinator's log.
     pub name: String,
-    /// Where log lines go.
-    pub log: Arc<dyn Fn(&str) + Send + Sync>,
+    /// Where its events go.
+    pub events: Events,
     /// A scene already loaded in this process, by its bundle's content hash (the embedded
     /// `tessera render` shares its scene instead of loading it twice).
     pub preloaded: Option<([u8; 32], Arc<Scene>)>,
@@ -225,7 +228,7 @@ pub async fn run(
     config: WorkerConfig,
     mut interrupts: watch::Receiver<u32>,
 ) -> Result<WorkerSummary, WorkerError> {
-    let log = config.log.clone();
+    let events = config.events.clone();
     let start = Instant::now();
     let pool = Arc::new(
         rayon::ThreadPoolBuilder::new()
@@ -284,10 +287,11 @@ pub async fn run(
                 failures += 1;
                 let wait = backoff.wait();
                 if failures == 1 || failures.is_multiple_of(10) {
-                    log(&format!(
-                        "{e}; retrying (attempt {failures}, next in {:.1} s)",
-                        wait.as_secs_f64()
-                    ));
+                    events(Event::Retrying {
+                        error: e,
+                        attempt: failures,
+                        next_secs: wait.as_secs_f64(),
+                    });
                 }
                 tokio::select! {
                     _ = tokio::time::sleep(wait) => {}
@@ -297,7 +301,9 @@ pub async fn run(
             }
         };
         if failures > 0 {
-            log(&format!("connected to {} again", config.coordinator));
+            events(Event::Reconnected {
+                coordinator: config.coordinator.clone(),
+            });
         }
         failures = 0;
         backoff.reset();
@@ -305,26 +311,26 @@ pub async fn run(
             Some(s) => s.clone(),
             None => match fetch_scene(&mut client, &worker_id, &job.bundle_hash).await {
                 Ok(s) => {
-                    log(&format!(
-                        "loaded scene {} ({} triangles) for job {}",
-                        s.name,
-                        s.triangle_count(),
-                        job.job_id
-                    ));
+                    events(Event::SceneLoaded {
+                        name: s.name.clone(),
+                        triangles: s.triangle_count(),
+                        job_id: job.job_id.clone(),
+                    });
                     scenes.insert(job.bundle_hash.clone(), s.clone());
                     s
                 }
                 Err(e) => {
-                    log(&format!("cannot load the job's scene: {e}"));
+                    events(Event::SceneFailed { error: e });
                     tokio::time::sleep(backoff.wait()).await;
                     continue;
                 }
             },
         };
-        log(&format!(
-            "worker {worker_id} joined job {} at {}",
-            job.job_id, config.coordinator
-        ));
+        events(Event::Joined {
+            worker_id: worker_id.clone(),
+            job_id: job.job_id.clone(),
+            coordinator: config.coordinator.clone(),
+        });
         let session = Session {
             client,
             worker_id,
@@ -333,7 +339,7 @@ pub async fn run(
             settings,
             pool: pool.clone(),
             threads: config.threads,
-            log: log.clone(),
+            events: events.clone(),
         };
         match session.run(&mut interrupts, &mut totals).await {
             SessionEnd::Done => {
@@ -343,7 +349,7 @@ pub async fn run(
                 return Ok(totals.summary(StopReason::Interrupted, start));
             }
             SessionEnd::Lost(e) => {
-                log(&format!("lost the coordinator: {e}; reconnecting"));
+                events(Event::Lost { error: e });
                 tokio::time::sleep(backoff.wait()).await;
             }
         }
@@ -385,7 +391,7 @@ struct Session {
     settings: RenderSettings,
     pool: Arc<rayon::ThreadPool>,
     threads: usize,
-    log: Arc<dyn Fn(&str) + Send + Sync>,
+    events: Events,
 }
 
 impl Session {
@@ -500,7 +506,7 @@ impl Session {
                     let work = match self.check_batch(b) {
                         Ok(w) => w,
                         Err(e) => {
-                            (self.log)(&e);
+                            (self.events)(Event::BadBatch { message: e });
                             continue;
                         }
                     };
@@ -547,7 +553,7 @@ impl Session {
                     let (sums, stats) = match result.sums {
                         Ok(x) => x,
                         Err(panic) => {
-                            (self.log)(&format!("rendering tile {} pass {} panicked: {panic}; leaving", result.work.id.tile, result.work.id.pass));
+                            (self.events)(Event::Panicked { tile: result.work.id.tile, pass: result.work.id.pass, message: panic });
                             self.leave("a render panicked").await;
                             return SessionEnd::Interrupted;
                         }
@@ -571,7 +577,7 @@ impl Session {
                         Ok((_, Ok(true))) => return SessionEnd::Done,
                         Ok((_, Ok(false))) => {}
                         Ok((what, Err(s))) if s.code() == Code::InvalidArgument => {
-                            (self.log)(&format!("the coordinator rejected {what}: {}", s.message()));
+                            (self.events)(Event::SubmissionRejected { what, message: s.message().to_string() });
                         }
                         Ok((_, Err(s))) => return SessionEnd::Lost(s.message().to_string()),
                         Err(e) => return SessionEnd::Lost(format!("a submission task failed: {e}")),
@@ -588,11 +594,11 @@ impl Session {
                 changed = interrupts.changed() => {
                     let count = if changed.is_ok() { *interrupts.borrow() } else { 2 };
                     if count >= 2 || in_flight == 0 {
-                        (self.log)(&format!("interrupted: abandoning {in_flight} batches in hand"));
+                        (self.events)(Event::Interrupted { in_hand: in_flight, abandoning: true });
                         self.leave("interrupted; abandoned the batches in hand").await;
                         return SessionEnd::Interrupted;
                     }
-                    (self.log)(&format!("interrupted: finishing the {in_flight} batches in hand (Ctrl-C again to abandon them)"));
+                    (self.events)(Event::Interrupted { in_hand: in_flight, abandoning: false });
                     finishing = true;
                 }
                 _ = wait_for_lease, if !finishing && Instant::now() < next_lease => {}

@@ -1,0 +1,310 @@
+//! The command line's view of a farm: the coordinator's and the workers' typed events become
+//! log lines (see [`crate::log`]); progress draws a bar on a terminal, and without one a
+//! progress line every few seconds. The rate and ETA count only the samples of this run, so
+//! they are right after a resume.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use tessera_coordinator::{Event as CoordinatorEvent, Events, Severity};
+
+use crate::log::emit;
+
+/// How often a progress line is printed when no bar is drawn.
+pub const PROGRESS_EVERY: Duration = Duration::from_secs(5);
+
+/// Coordinator events to log lines and progress.
+pub struct Console {
+    bar: ProgressBar,
+    /// The embedded farm of `tessera render`: leave out its loopback address and its one
+    /// worker joining and leaving.
+    embedded: bool,
+    start: Instant,
+    progress: Mutex<ProgressSeen>,
+}
+
+struct ProgressSeen {
+    /// The bar has been set to the samples resumed from the journal.
+    seeded: bool,
+    /// When the last progress line was printed (at first: the start).
+    last_line: Instant,
+}
+
+impl Console {
+    /// `bar`: draw a progress bar (only ever drawn on a terminal); `embedded`: the farm of
+    /// `tessera render`.
+    pub fn new(bar: bool, embedded: bool) -> Arc<Console> {
+        let bar = if bar {
+            ProgressBar::new(0)
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{bar:40} {human_pos}/{human_len} samples  {per_sec}  ETA {eta}  {msg}",
+            )
+            .expect("valid template"),
+        );
+        crate::log::set_bar(&bar);
+        Arc::new(Console {
+            bar,
+            embedded,
+            start: Instant::now(),
+            progress: Mutex::new(ProgressSeen {
+                seeded: false,
+                last_line: Instant::now(),
+            }),
+        })
+    }
+
+    /// The events sink to hand the coordinator.
+    pub fn events(self: &Arc<Self>) -> Events {
+        let console = self.clone();
+        Arc::new(move |e| console.publish(e))
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+        crate::log::clear_bar();
+    }
+
+    fn publish(&self, e: CoordinatorEvent) {
+        match e {
+            CoordinatorEvent::Progress {
+                samples_done,
+                total,
+                resumed,
+                workers,
+            } => self.progress(samples_done, total, resumed, workers),
+            CoordinatorEvent::Listening { .. }
+            | CoordinatorEvent::WorkerJoined { .. }
+            | CoordinatorEvent::WorkerLeft { .. }
+                if self.embedded => {}
+            e => log_coordinator_event(&e),
+        }
+    }
+
+    fn progress(&self, done: u64, total: u64, resumed: u64, workers: usize) {
+        let mut seen = self.progress.lock().expect("progress lock");
+        if !self.bar.is_hidden() {
+            self.bar.set_length(total);
+            if !seen.seeded {
+                // Start the rate and ETA from the samples already merged at start.
+                self.bar.set_position(resumed);
+                self.bar.reset_eta();
+                seen.seeded = true;
+            }
+            self.bar.set_position(done);
+            self.bar.set_message(format!(
+                "{workers} worker{}",
+                if workers == 1 { "" } else { "s" }
+            ));
+            return;
+        }
+        let now = Instant::now();
+        if now.duration_since(seen.last_line) < PROGRESS_EVERY {
+            return;
+        }
+        seen.last_line = now;
+        let seconds = now.duration_since(self.start).as_secs_f64().max(1e-9);
+        let rate = done.saturating_sub(resumed) as f64 / seconds;
+        let eta = if rate > 0.0 {
+            total.saturating_sub(done) as f64 / rate
+        } else {
+            f64::INFINITY
+        };
+        let percent = 100.0 * done as f64 / total.max(1) as f64;
+        tracing::info!(
+            event = "progress",
+            samples_done = done,
+            total,
+            resumed,
+            workers = workers as u64,
+            samples_per_second = rate,
+            eta_secs = eta,
+            "{percent:.1} % ({done} of {total} samples), {:.2} Msamples/s, ETA {}, {workers} worker{}",
+            rate / 1e6,
+            eta_text(eta),
+            if workers == 1 { "" } else { "s" }
+        );
+    }
+}
+
+/// `1h02m`, `3m05s`, `12s`, or `unknown`.
+fn eta_text(seconds: f64) -> String {
+    if !seconds.is_finite() {
+        return "unknown".into();
+    }
+    let s = seconds.round() as u64;
+    match s {
+        0..60 => format!("{s}s"),
+        60..3600 => format!("{}m{:02}s", s / 60, s % 60),
+        _ => format!("{}h{:02}m", s / 3600, s % 3600 / 60),
+    }
+}
+
+/// One coordinator event as a log line, with its fields.
+pub fn log_coordinator_event(e: &CoordinatorEvent) {
+    let warn = e.severity() == Severity::Warning;
+    let kind = e.kind();
+    match e {
+        CoordinatorEvent::Listening { address, job_id } => {
+            emit!(warn, kind, { address = %address, job_id = %job_id, }, "{e}")
+        }
+        CoordinatorEvent::Resumed {
+            state_dir,
+            batches,
+            records,
+        } => emit!(warn, kind, {
+            state_dir = %state_dir.display(),
+            batches = *batches as u64,
+            records = *records as u64,
+        }, "{e}"),
+        CoordinatorEvent::JournalRepaired { state_dir, .. } => {
+            emit!(warn, kind, { state_dir = %state_dir.display(), }, "{e}")
+        }
+        CoordinatorEvent::WorkerJoined {
+            worker,
+            name,
+            address,
+            threads,
+        } => emit!(warn, kind, {
+            worker = %worker,
+            name = %name,
+            address = %address,
+            threads = *threads,
+        }, "{e}"),
+        CoordinatorEvent::WorkerLeft {
+            worker,
+            name,
+            reason,
+            requeued,
+        } => emit!(warn, kind, {
+            worker = %worker,
+            name = %name,
+            reason = %reason,
+            requeued = *requeued as u64,
+        }, "{e}"),
+        CoordinatorEvent::WorkerLost {
+            worker,
+            name,
+            address,
+            silent_secs,
+            leases_expired,
+            requeued,
+        } => emit!(warn, kind, {
+            worker = %worker,
+            name = %name,
+            address = %address,
+            silent_secs = *silent_secs,
+            leases_expired = *leases_expired as u64,
+            requeued = *requeued as u64,
+        }, "{e}"),
+        CoordinatorEvent::BatchRequeued { batch, worker } => emit!(warn, kind, {
+            tile = batch.tile,
+            pass = batch.pass,
+            worker = %worker,
+        }, "{e}"),
+        CoordinatorEvent::RequestRejected { address, reason }
+        | CoordinatorEvent::WorkerRefused { address, reason } => {
+            emit!(warn, kind, { address = %address, reason = %reason, }, "{e}")
+        }
+        CoordinatorEvent::Progress {
+            samples_done,
+            total,
+            resumed,
+            workers,
+        } => emit!(warn, kind, {
+            samples_done = *samples_done,
+            total = *total,
+            resumed = *resumed,
+            workers = *workers as u64,
+        }, "{e}"),
+    }
+}
+
+/// One worker event as a log line, with its fields.
+pub fn log_worker_event(e: &tessera_worker::Event) {
+    use tessera_worker::Event as W;
+    let warn = e.severity() == tessera_worker::Severity::Warning;
+    let kind = e.kind();
+    match e {
+        W::Retrying {
+            error,
+            attempt,
+            next_secs,
+        } => emit!(warn, kind, {
+            error = %error,
+            attempt = *attempt,
+            next_secs = *next_secs,
+        }, "{e}"),
+        W::Reconnected { coordinator } => {
+            emit!(warn, kind, { coordinator = %coordinator, }, "{e}")
+        }
+        W::SceneLoaded {
+            name,
+            triangles,
+            job_id,
+        } => emit!(warn, kind, {
+            scene = %name,
+            triangles = *triangles as u64,
+            job_id = %job_id,
+        }, "{e}"),
+        W::SceneFailed { error } | W::Lost { error } => {
+            emit!(warn, kind, { error = %error, }, "{e}")
+        }
+        W::Joined {
+            worker_id,
+            job_id,
+            coordinator,
+        } => emit!(warn, kind, {
+            worker = %worker_id,
+            job_id = %job_id,
+            coordinator = %coordinator,
+        }, "{e}"),
+        W::BadBatch { .. } => emit!(warn, kind, {}, "{e}"),
+        W::SubmissionRejected { what, message } => {
+            emit!(warn, kind, { what = %what, reason = %message, }, "{e}")
+        }
+        W::Panicked {
+            tile,
+            pass,
+            message,
+        } => emit!(warn, kind, {
+            tile = *tile,
+            pass = *pass,
+            reason = %message,
+        }, "{e}"),
+        W::Interrupted {
+            in_hand,
+            abandoning,
+        } => emit!(warn, kind, {
+            in_hand = *in_hand as u64,
+            abandoning = *abandoning,
+        }, "{e}"),
+    }
+}
+
+/// A worker's events sink: every event, or (`warnings_only`, the embedded farm) only those an
+/// operator must see.
+pub fn worker_events(warnings_only: bool) -> tessera_worker::Events {
+    Arc::new(move |e: tessera_worker::Event| {
+        if !warnings_only || e.severity() == tessera_worker::Severity::Warning {
+            log_worker_event(&e);
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eta_reads_in_the_largest_useful_units() {
+        assert_eq!(eta_text(12.4), "12s");
+        assert_eq!(eta_text(185.0), "3m05s");
+        assert_eq!(eta_text(3725.0), "1h02m");
+        assert_eq!(eta_text(f64::INFINITY), "unknown");
+    }
+}

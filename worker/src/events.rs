@@ -1,0 +1,135 @@
+//! What happens in a worker, as data: the command line turns each [`Event`] into a log line
+//! (human or JSON); the embedded farm of `tessera render` shows only the warnings.
+
+use std::fmt;
+use std::sync::Arc;
+
+/// Where a worker's events go.
+pub type Events = Arc<dyn Fn(Event) + Send + Sync>;
+
+/// How much an event matters to an operator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Severity {
+    Info,
+    /// Something failed; the worker recovers (retries, reconnects) or stops.
+    Warning,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// The coordinator could not be reached or refused the join for a passing reason.
+    Retrying {
+        error: String,
+        attempt: u32,
+        next_secs: f64,
+    },
+    /// Connected again after failures.
+    Reconnected { coordinator: String },
+    SceneLoaded {
+        name: String,
+        triangles: usize,
+        job_id: String,
+    },
+    /// The job's scene could not be fetched or loaded; the worker tries again.
+    SceneFailed { error: String },
+    Joined {
+        worker_id: String,
+        job_id: String,
+        coordinator: String,
+    },
+    /// The connection, or the coordinator's memory of this worker, was lost: joining again.
+    Lost { error: String },
+    /// The coordinator sent a batch this worker cannot render (it is skipped).
+    BadBatch { message: String },
+    /// The coordinator refused a submission.
+    SubmissionRejected { what: String, message: String },
+    /// Rendering a batch panicked: the worker leaves.
+    Panicked {
+        tile: u32,
+        pass: u32,
+        message: String,
+    },
+    /// Ctrl-C or SIGTERM: finishing (or, the second time, abandoning) the batches in hand.
+    Interrupted { in_hand: usize, abandoning: bool },
+}
+
+impl Event {
+    /// The event's name in machine-readable logs.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Event::Retrying { .. } => "retrying",
+            Event::Reconnected { .. } => "reconnected",
+            Event::SceneLoaded { .. } => "scene.loaded",
+            Event::SceneFailed { .. } => "scene.failed",
+            Event::Joined { .. } => "joined",
+            Event::Lost { .. } => "lost",
+            Event::BadBatch { .. } => "batch.bad",
+            Event::SubmissionRejected { .. } => "submission.rejected",
+            Event::Panicked { .. } => "panicked",
+            Event::Interrupted { .. } => "interrupted",
+        }
+    }
+
+    pub fn severity(&self) -> Severity {
+        match self {
+            Event::Retrying { .. }
+            | Event::SceneFailed { .. }
+            | Event::Lost { .. }
+            | Event::BadBatch { .. }
+            | Event::SubmissionRejected { .. }
+            | Event::Panicked { .. } => Severity::Warning,
+            _ => Severity::Info,
+        }
+    }
+}
+
+impl fmt::Display for Event {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Event::Retrying {
+                error,
+                attempt,
+                next_secs,
+            } => write!(
+                f,
+                "{error}; retrying (attempt {attempt}, next in {next_secs:.1} s)"
+            ),
+            Event::Reconnected { coordinator } => write!(f, "connected to {coordinator} again"),
+            Event::SceneLoaded {
+                name,
+                triangles,
+                job_id,
+            } => write!(
+                f,
+                "loaded scene {name} ({triangles} triangles) for job {job_id}"
+            ),
+            Event::SceneFailed { error } => write!(f, "cannot load the job's scene: {error}"),
+            Event::Joined {
+                worker_id,
+                job_id,
+                coordinator,
+            } => write!(f, "worker {worker_id} joined job {job_id} at {coordinator}"),
+            Event::Lost { error } => write!(f, "lost the coordinator: {error}; reconnecting"),
+            Event::BadBatch { message } => f.write_str(message),
+            Event::SubmissionRejected { what, message } => {
+                write!(f, "the coordinator rejected {what}: {message}")
+            }
+            Event::Panicked {
+                tile,
+                pass,
+                message,
+            } => write!(
+                f,
+                "rendering tile {tile} pass {pass} panicked: {message}; leaving"
+            ),
+            Event::Interrupted {
+                in_hand,
+                abandoning: true,
+            } => write!(f, "interrupted: abandoning {in_hand} batches in hand"),
+            Event::Interrupted { in_hand, .. } => write!(
+                f,
+                "interrupted: finishing the {in_hand} batches in hand (Ctrl-C again to abandon them)"
+            ),
+        }
+    }
+}
