@@ -13,8 +13,9 @@ use tessera_job::{SamplerKind, exr};
 use tessera_render::bvh::BvhPreset;
 use tessera_render::render::directly_visible_emitter_mask;
 
+use crate::args::SettingsArgs;
+use crate::local::{load_scene, render_with_progress, thread_pool};
 use crate::metrics::compare;
-use crate::{SettingsArgs, load_scene, render_with_progress, thread_pool};
 
 #[derive(Args)]
 pub struct BenchArgs {
@@ -167,7 +168,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
 fn farm_overhead(args: &BenchArgs) -> Result<()> {
     use std::sync::Arc;
 
-    let (bundle, scene) = crate::load_bundle_and_scene(args.scene.as_deref())?;
+    let (bundle, scene) = crate::local::load_bundle_and_scene(args.scene.as_deref())?;
     let mut settings = args.settings.apply(scene.settings);
     if args.settings.spp.is_none() {
         settings.spp = 256;

@@ -16,7 +16,7 @@ use tessera_job::exr::{self, RgbImage};
 use tessera_job::{LightSamplerKind, RenderSettings, SamplerKind};
 use tessera_render::render::directly_visible_emitter_mask;
 
-use crate::SettingsArgs;
+use crate::args::SettingsArgs;
 use crate::farm::{PlanArgs, StateArgs, render_embedded};
 use crate::metrics::compare;
 
@@ -183,7 +183,7 @@ fn render_once(
 
 pub fn run(args: ConvergeArgs) -> Result<()> {
     let variants = parse_variants(&args.variants)?;
-    let (bundle, scene) = crate::load_bundle_and_scene(args.scene.as_deref())?;
+    let (bundle, scene) = crate::local::load_bundle_and_scene(args.scene.as_deref())?;
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("cannot create {}", args.output.display()))?;
     let scene = Arc::new(scene);

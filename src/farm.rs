@@ -15,7 +15,7 @@ use tessera_render::Scene;
 use tessera_worker::{StopReason, WorkerConfig};
 use tokio::sync::watch;
 
-use crate::SettingsArgs;
+use crate::args::SettingsArgs;
 use crate::console::{Console, worker_events};
 use crate::log::emit;
 
@@ -305,7 +305,7 @@ pub fn render_embedded(
 
 pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
     // Checked, never built: the coordinator does not render.
-    let (bundle, scene) = crate::load_description(args.scene.as_deref())?;
+    let (bundle, scene) = crate::local::load_description(args.scene.as_deref())?;
     let settings = args.settings.apply(scene.settings);
     let output = args
         .output
@@ -419,7 +419,7 @@ pub fn render(
     output: Option<PathBuf>,
     threads: Option<u32>,
 ) -> Result<()> {
-    let (bundle, scene) = crate::load_bundle_and_scene(scene_path)?;
+    let (bundle, scene) = crate::local::load_bundle_and_scene(scene_path)?;
     let settings = settings_args.apply(scene.settings);
     let output = output.unwrap_or_else(|| PathBuf::from(format!("{}.exr", scene.name)));
     let threads = threads.map_or_else(

@@ -227,7 +227,7 @@ impl RenderedSums {
 }
 
 fn rendered_sums(tile: u32) -> Result<RenderedSums> {
-    let scene = crate::load_scene(None)?;
+    let scene = crate::local::load_scene(None)?;
     Ok(RenderedSums {
         full: RenderedSums::render(&scene, tile, tile),
         tile,

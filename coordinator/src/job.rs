@@ -33,6 +33,9 @@ pub const LEASE_TARGET: Duration = Duration::from_millis(1500);
 pub const WORKER_TIMEOUT: Duration = Duration::from_secs(5);
 /// The most batches one lease may hold.
 pub const MAX_LEASE_BATCHES: usize = 4096;
+/// The most workers a coordinator keeps at once: joins beyond are refused, so a flood of joins
+/// cannot grow its memory (silent workers are dropped after [`WORKER_TIMEOUT`]).
+pub const MAX_WORKERS: usize = 4096;
 /// How many workers may hold the same outstanding batch (the original and one backup).
 const MAX_HOLDERS: usize = 2;
 
@@ -311,7 +314,7 @@ impl JobState {
         }
     }
 
-    /// A new worker joins; returns its id, or refuses it when [`crate::MAX_WORKERS`] are joined.
+    /// A new worker joins; returns its id, or refuses it when [`MAX_WORKERS`] are joined.
     pub fn join(
         &mut self,
         name: &str,
@@ -319,7 +322,7 @@ impl JobState {
         threads: u32,
         now: Instant,
     ) -> Result<String, RequestError> {
-        if self.workers.len() >= crate::MAX_WORKERS {
+        if self.workers.len() >= MAX_WORKERS {
             return Err(RequestError::TooManyWorkers(self.workers.len()));
         }
         let name: String = name.chars().take(128).collect();

@@ -25,7 +25,7 @@ use tokio::net::TcpListener;
 use tonic::transport::server::TcpIncoming;
 
 pub use events::{Event, Events, Severity};
-pub use job::{JobCounters, JobState, JobStatus, WorkerStatus};
+pub use job::{JobCounters, JobState, JobStatus, MAX_WORKERS, WorkerStatus};
 use journal::{Journal, JournalWriter};
 pub use journal::{JournalError, JournalHeader};
 
@@ -104,10 +104,6 @@ pub fn persistent_token(state_dir: &std::path::Path) -> std::io::Result<(String,
     })?;
     Ok((token, true))
 }
-
-/// The most workers a coordinator keeps at once: joins beyond are refused, so a flood of joins
-/// cannot grow its memory (silent workers are dropped after `WORKER_TIMEOUT`).
-pub const MAX_WORKERS: usize = 4096;
 
 /// The default state folder of an output: `OUT.exr.tessera/` beside it.
 pub fn default_state_dir(output: &std::path::Path) -> PathBuf {

@@ -6,40 +6,42 @@ use std::collections::BTreeMap;
 
 use tessera_job::{BatchId, Bundle, PathStats, Tile, WorkItem};
 
+use crate::wire;
+
 /// A wire message the job model cannot hold.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[error("{0}")]
 pub struct WireError(pub String);
 
-impl From<&tessera_job::RenderSettings> for crate::RenderSettings {
+impl From<&tessera_job::RenderSettings> for wire::RenderSettings {
     fn from(s: &tessera_job::RenderSettings) -> Self {
         use tessera_job::{LightSamplerKind as L, SamplerKind as S};
-        crate::RenderSettings {
+        wire::RenderSettings {
             spp: s.spp,
             seed: s.seed,
             light_sampler: match s.light_sampler {
-                L::Uniform => crate::LightSampler::Uniform,
-                L::Power => crate::LightSampler::Power,
-                L::Spatial => crate::LightSampler::Spatial,
+                L::Uniform => wire::LightSampler::Uniform,
+                L::Power => wire::LightSampler::Power,
+                L::Spatial => wire::LightSampler::Spatial,
             } as i32,
             sampler: match s.sampler {
-                S::Independent => crate::Sampler::Independent,
-                S::Sobol => crate::Sampler::Sobol,
+                S::Independent => wire::Sampler::Independent,
+                S::Sobol => wire::Sampler::Sobol,
             } as i32,
             max_depth: s.max_depth.unwrap_or(0),
         }
     }
 }
 
-impl TryFrom<crate::RenderSettings> for tessera_job::RenderSettings {
+impl TryFrom<wire::RenderSettings> for tessera_job::RenderSettings {
     type Error = WireError;
 
-    fn try_from(s: crate::RenderSettings) -> Result<Self, WireError> {
+    fn try_from(s: wire::RenderSettings) -> Result<Self, WireError> {
         use tessera_job::{LightSamplerKind as L, SamplerKind as S};
-        let light_sampler = match crate::LightSampler::try_from(s.light_sampler) {
-            Ok(crate::LightSampler::Uniform) => L::Uniform,
-            Ok(crate::LightSampler::Power) => L::Power,
-            Ok(crate::LightSampler::Spatial) => L::Spatial,
+        let light_sampler = match wire::LightSampler::try_from(s.light_sampler) {
+            Ok(wire::LightSampler::Uniform) => L::Uniform,
+            Ok(wire::LightSampler::Power) => L::Power,
+            Ok(wire::LightSampler::Spatial) => L::Spatial,
             _ => {
                 return Err(WireError(format!(
                     "settings.light_sampler: unknown value {}",
@@ -47,9 +49,9 @@ impl TryFrom<crate::RenderSettings> for tessera_job::RenderSettings {
                 )));
             }
         };
-        let sampler = match crate::Sampler::try_from(s.sampler) {
-            Ok(crate::Sampler::Independent) => S::Independent,
-            Ok(crate::Sampler::Sobol) => S::Sobol,
+        let sampler = match wire::Sampler::try_from(s.sampler) {
+            Ok(wire::Sampler::Independent) => S::Independent,
+            Ok(wire::Sampler::Sobol) => S::Sobol,
             _ => {
                 return Err(WireError(format!(
                     "settings.sampler: unknown value {}",
@@ -71,9 +73,9 @@ impl TryFrom<crate::RenderSettings> for tessera_job::RenderSettings {
     }
 }
 
-impl From<&PathStats> for crate::RenderStats {
+impl From<&PathStats> for wire::RenderStats {
     fn from(s: &PathStats) -> Self {
-        crate::RenderStats {
+        wire::RenderStats {
             rays: s.rays,
             segments: s.segments,
             paths: s.paths,
@@ -82,8 +84,8 @@ impl From<&PathStats> for crate::RenderStats {
     }
 }
 
-impl From<crate::RenderStats> for PathStats {
-    fn from(s: crate::RenderStats) -> Self {
+impl From<wire::RenderStats> for PathStats {
+    fn from(s: wire::RenderStats) -> Self {
         PathStats {
             rays: s.rays,
             segments: s.segments,
@@ -94,9 +96,9 @@ impl From<crate::RenderStats> for PathStats {
     }
 }
 
-impl From<&WorkItem> for crate::Batch {
+impl From<&WorkItem> for wire::Batch {
     fn from(w: &WorkItem) -> Self {
-        crate::Batch {
+        wire::Batch {
             tile: w.id.tile,
             pass: w.id.pass,
             x: w.tile.x,
@@ -109,12 +111,12 @@ impl From<&WorkItem> for crate::Batch {
     }
 }
 
-impl TryFrom<&crate::Batch> for WorkItem {
+impl TryFrom<&wire::Batch> for WorkItem {
     type Error = WireError;
 
     /// A batch with a non-empty tile and sample range (whether it fits the job's film and
     /// sample count is for the receiver to check).
-    fn try_from(b: &crate::Batch) -> Result<Self, WireError> {
+    fn try_from(b: &wire::Batch) -> Result<Self, WireError> {
         if b.width == 0 || b.height == 0 || b.sample_begin >= b.sample_end {
             return Err(WireError(format!(
                 "batch (tile {}, pass {}): an empty tile or sample range",
@@ -137,15 +139,15 @@ impl TryFrom<&crate::Batch> for WorkItem {
     }
 }
 
-impl From<&Bundle> for crate::FetchBundleReply {
+impl From<&Bundle> for wire::FetchBundleReply {
     fn from(b: &Bundle) -> Self {
-        crate::FetchBundleReply {
+        wire::FetchBundleReply {
             name: b.name.clone(),
             scene_file: b.scene_file.clone(),
             files: b
                 .files
                 .iter()
-                .map(|(path, contents)| crate::BundleFile {
+                .map(|(path, contents)| wire::BundleFile {
                     path: path.clone(),
                     contents: contents.clone(),
                 })
@@ -154,8 +156,8 @@ impl From<&Bundle> for crate::FetchBundleReply {
     }
 }
 
-impl From<crate::FetchBundleReply> for Bundle {
-    fn from(r: crate::FetchBundleReply) -> Self {
+impl From<wire::FetchBundleReply> for Bundle {
+    fn from(r: wire::FetchBundleReply) -> Self {
         Bundle {
             name: r.name,
             scene_file: r.scene_file,
@@ -185,16 +187,16 @@ mod tests {
                         sampler,
                         max_depth,
                     };
-                    let wire = crate::RenderSettings::from(&s);
+                    let wire = wire::RenderSettings::from(&s);
                     assert_eq!(RenderSettings::try_from(wire), Ok(s));
                 }
             }
         }
-        let mut wire = crate::RenderSettings::from(&RenderSettings::default());
+        let mut wire = wire::RenderSettings::from(&RenderSettings::default());
         wire.light_sampler = 99;
         let e = RenderSettings::try_from(wire).unwrap_err();
         assert!(e.0.contains("light_sampler"), "{e}");
-        let mut wire = crate::RenderSettings::from(&RenderSettings::default());
+        let mut wire = wire::RenderSettings::from(&RenderSettings::default());
         wire.spp = 0;
         assert!(
             RenderSettings::try_from(wire)
@@ -216,8 +218,8 @@ mod tests {
             },
             samples: 32..48,
         };
-        assert_eq!(WorkItem::try_from(&crate::Batch::from(&w)), Ok(w));
-        let empty = crate::Batch {
+        assert_eq!(WorkItem::try_from(&wire::Batch::from(&w)), Ok(w));
+        let empty = wire::Batch {
             sample_end: 0,
             ..Default::default()
         };
@@ -229,6 +231,6 @@ mod tests {
             scene_file: "s.toml".into(),
             files,
         };
-        assert_eq!(Bundle::from(crate::FetchBundleReply::from(&b)), b);
+        assert_eq!(Bundle::from(wire::FetchBundleReply::from(&b)), b);
     }
 }

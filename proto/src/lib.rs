@@ -5,8 +5,9 @@
 
 pub mod auth;
 pub mod convert;
+pub mod wire;
 
-tonic::include_proto!("tessera.v1");
+pub use wire::*;
 
 /// The protocol version this build speaks. Bump it on any incompatible change of render.proto.
 pub const PROTOCOL_VERSION: u32 = 3;

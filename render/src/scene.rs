@@ -31,7 +31,7 @@ pub struct Scene {
 impl Scene {
     /// Load, check and build a scene from its bundle; user errors name file and line or field.
     pub fn load(bundle: &Bundle) -> Result<Scene, SceneError> {
-        Ok(Scene::build(SceneDescription::load(bundle)?))
+        Ok(Scene::build(tessera_scene::load(bundle)?))
     }
 
     /// Make a checked description renderable: normals, materials, emitters, BVH.

@@ -8,7 +8,7 @@ use std::path::{Component, Path, PathBuf};
 use tessera_job::Bundle;
 use tessera_job::bundle::MAX_BUNDLE_BYTES;
 
-use crate::SceneError;
+use crate::error::SceneError;
 
 /// The name the embedded default scene goes by (its output is `<name>.exr`).
 pub const DEFAULT_SCENE_NAME: &str = "cornell-box";
@@ -224,7 +224,7 @@ mod tests {
     #[test]
     fn the_embedded_default_loads() {
         let bundle = embedded_default();
-        let scene = crate::SceneDescription::load(&bundle).expect("embedded scene loads");
+        let scene = crate::load::load(&bundle).expect("embedded scene loads");
         assert_eq!(scene.width, 256);
         assert!(scene.materials.iter().any(|m| m.is_emissive()));
         assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);

@@ -6,7 +6,7 @@ use serde::Deserialize;
 use tessera_job::RenderSettings;
 use tessera_job::settings::MAX_SPP;
 
-use crate::SceneError;
+use crate::error::SceneError;
 
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]

@@ -12,12 +12,16 @@ use tessera_job::bundle::MAX_BUNDLE_BYTES;
 
 use crate::bundle::{join_relative, relative_path};
 use crate::config::{self, MAX_PIXELS, MAX_TRIANGLES, SceneFile};
-use crate::{Bundle, CameraSpec, MaterialDesc, Mesh, SceneDescription, SceneError, is_degenerate};
+use tessera_job::Bundle;
+
+use crate::description::{CameraSpec, MaterialDesc, Mesh, SceneDescription, is_degenerate};
+use crate::error::SceneError;
 
 /// Reflectance of faces with no material, or of a material with no `Kd`.
 pub const DEFAULT_KD: f32 = 0.5;
 
-pub(crate) fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
+/// Parse and check a scene from its bundle; user errors name file and line or field.
+pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
     let file = bundle.scene_file.as_str();
     let text = text_of(bundle, file, file)?;
     let scene_file: SceneFile = config::parse(file, text)?;

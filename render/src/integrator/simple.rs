@@ -1,6 +1,6 @@
 //! The reference estimator (pbrt's `SimplePathIntegrator` idea): the seed's path tracer for
 //! Lambertian scenes, written as plainly as possible, kept beside the production
-//! [`super::radiance`] so tests can compare the two. Emission on the camera ray's first hit,
+//! [`super::path::radiance`] so tests can compare the two. Emission on the camera ray's first hit,
 //! next-event estimation with ONE emitter and one shadow ray at every vertex, a cosine-sampled
 //! continuation that counts only reflected light, and Russian roulette.
 //!
@@ -10,7 +10,8 @@ use glam::Vec3A;
 
 use tessera_job::{PathStats, RenderSettings};
 
-use super::{RR_MAX, RR_MIN, RR_START_DEPTH, SHADOW_EPSILON};
+use super::direct::SHADOW_EPSILON;
+use super::roulette::{RR_MAX, RR_MIN, RR_START_DEPTH};
 use crate::geometry::offset_ray_origin;
 use crate::light::{LightSampler, LightSamplers};
 use crate::material::{Frame, cosine_hemisphere};

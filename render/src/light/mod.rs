@@ -7,6 +7,7 @@
 
 mod emitter;
 mod power;
+mod sampler;
 mod spatial;
 pub mod tree;
 mod uniform;
@@ -16,6 +17,7 @@ use tessera_job::LightSamplerKind;
 
 pub use emitter::{Emitter, EmitterSample};
 pub use power::PowerLightSampler;
+pub use sampler::{LightChoice, LightSampler};
 pub use spatial::{SpatialLightSampler, spatial_weight};
 pub use tree::LightTree;
 pub use uniform::UniformLightSampler;
@@ -23,23 +25,6 @@ pub use uniform::UniformLightSampler;
 /// Above this many emitters, `spatial` descends a light hierarchy instead of weighing every
 /// emitter at every shading point.
 pub const SPATIAL_EXACT_MAX: usize = 64;
-
-/// The emitter chosen and the probability of choosing it (a discrete pmf, no measure).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LightChoice {
-    pub emitter: usize,
-    pub pmf: f32,
-}
-
-/// A strategy for choosing the one emitter of direct lighting at a shading point `p` whose
-/// unit normal `n` faces the side being shaded.
-pub trait LightSampler {
-    /// Choose an emitter with `u` in [0, 1); `None` when no emitter can light `p`.
-    fn sample(&self, emitters: &[Emitter], p: Vec3A, n: Vec3A, u: f32) -> Option<LightChoice>;
-
-    /// `pmf(s | p)`: the probability that [`sample`](Self::sample) picks emitter `s` at `p`.
-    fn pmf(&self, emitters: &[Emitter], p: Vec3A, n: Vec3A, s: usize) -> f32;
-}
 
 /// The light sampler a job's settings ask for, built once per scene and job.
 #[derive(Clone, Debug)]

@@ -3,7 +3,8 @@
 
 use glam::Vec3A;
 
-use super::{Emitter, LightChoice, LightSampler};
+use super::emitter::Emitter;
+use super::sampler::{LightChoice, LightSampler};
 
 #[derive(Clone, Debug)]
 pub struct PowerLightSampler {

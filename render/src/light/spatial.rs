@@ -1,11 +1,11 @@
 //! `spatial` for few emitters: at every shading point, each emitter with probability
 //! proportional to its bounded contribution `Φ cosθ cosθ_r / d²` there, weighing every emitter
-//! (O(|S|) a point; [`super::tree`] is the hierarchy used above
-//! [`super::SPATIAL_EXACT_MAX`] emitters).
+//! (O(|S|) a point; the light hierarchy of `tree.rs` is used above 64 emitters).
 
 use glam::Vec3A;
 
-use super::{Emitter, LightChoice, LightSampler};
+use super::emitter::Emitter;
+use super::sampler::{LightChoice, LightSampler};
 
 #[derive(Clone, Debug, Default)]
 pub struct SpatialLightSampler;

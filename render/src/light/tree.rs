@@ -8,7 +8,8 @@
 
 use glam::Vec3A;
 
-use super::{Emitter, LightChoice, LightSampler};
+use super::emitter::Emitter;
+use super::sampler::{LightChoice, LightSampler};
 
 /// A cone of directions: axis `w` and the cosine of its half-angle (−1: all directions).
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -2,7 +2,8 @@
 
 use glam::Vec3A;
 
-use super::{Emitter, LightChoice, LightSampler};
+use super::emitter::Emitter;
+use super::sampler::{LightChoice, LightSampler};
 
 #[derive(Clone, Debug, Default)]
 pub struct UniformLightSampler;

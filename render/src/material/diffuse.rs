@@ -4,7 +4,7 @@
 
 use glam::Vec3A;
 
-use super::{BsdfSample, BsdfValue};
+use super::bsdf::{BsdfSample, BsdfValue};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Diffuse {
