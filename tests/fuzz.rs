@@ -10,16 +10,13 @@
 
 mod common;
 
-use std::collections::HashSet;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::time::{Duration, Instant};
 
 use common::*;
 use prost::Message;
-use tessera_coordinator::JobState;
 use tessera_job::PathStats;
-use tessera_job::{BatchId, Plan};
-use tessera_job::{Bundle, Film, Tile};
+use tessera_job::{Bundle, Tile};
 use tessera_render::LightSamplers;
 use tessera_render::Scene;
 
@@ -196,151 +193,251 @@ fn fuzz_the_scene_loader() {
     assert!(runs > 100);
 }
 
+/// Passes a request's bytes through as they are: the fuzzer's messages reach the service
+/// exactly as mutated, and tonic's own decoding is part of what is fuzzed.
+#[derive(Clone, Copy, Default)]
+struct RawCodec;
+
+struct RawBytes;
+
+impl tonic::codec::Encoder for RawBytes {
+    type Item = Vec<u8>;
+    type Error = tonic::Status;
+
+    fn encode(
+        &mut self,
+        item: Vec<u8>,
+        dst: &mut tonic::codec::EncodeBuf<'_>,
+    ) -> Result<(), tonic::Status> {
+        use bytes::BufMut;
+        dst.put_slice(&item);
+        Ok(())
+    }
+}
+
+impl tonic::codec::Decoder for RawBytes {
+    type Item = Vec<u8>;
+    type Error = tonic::Status;
+
+    fn decode(
+        &mut self,
+        src: &mut tonic::codec::DecodeBuf<'_>,
+    ) -> Result<Option<Vec<u8>>, tonic::Status> {
+        use bytes::Buf;
+        let n = src.remaining();
+        Ok(Some(src.copy_to_bytes(n).to_vec()))
+    }
+}
+
+impl tonic::codec::Codec for RawCodec {
+    type Encode = Vec<u8>;
+    type Decode = Vec<u8>;
+    type Encoder = RawBytes;
+    type Decoder = RawBytes;
+
+    fn encoder(&mut self) -> RawBytes {
+        RawBytes
+    }
+
+    fn decoder(&mut self) -> RawBytes {
+        RawBytes
+    }
+}
+
+const PATHS: [&str; 6] = [
+    "/tessera.v1.Coordinator/Join",
+    "/tessera.v1.Coordinator/FetchBundle",
+    "/tessera.v1.Coordinator/Lease",
+    "/tessera.v1.Coordinator/Heartbeat",
+    "/tessera.v1.Coordinator/Submit",
+    "/tessera.v1.Coordinator/Leave",
+];
+
+/// Call RPC `path` with the raw message `bytes` (with the token, or none), failing the test if
+/// it does not answer within 10 s.
+async fn call_raw(
+    grpc: &tonic::client::Grpc<tonic::transport::Channel>,
+    path: &'static str,
+    bytes: Vec<u8>,
+    token: bool,
+) -> Result<tonic::Response<Vec<u8>>, tonic::Status> {
+    let mut grpc = grpc.clone();
+    let mut request = tonic::Request::new(bytes);
+    if token {
+        request.metadata_mut().insert(
+            tessera_proto::auth::AUTHORIZATION,
+            tessera_proto::auth::bearer("fuzz-token").parse().unwrap(),
+        );
+    }
+    grpc.ready().await.unwrap();
+    let path = tonic::codegen::http::uri::PathAndQuery::from_static(path);
+    tokio::time::timeout(Duration::from_secs(10), grpc.unary(request, path, RawCodec))
+        .await
+        .expect("a call hung")
+}
+
+/// Mutated messages to every RPC of a real coordinator service (its gRPC server on loopback,
+/// tonic's decoding, the token check, the job state, the journal): no panic anywhere, no
+/// call left hanging, the service still answers, and the image it writes is finite.
 #[test]
 fn fuzz_every_rpc_message_the_coordinator_accepts() {
     use tessera_proto::*;
-    let plan = Plan::new(16, 8, 4, 4, 2);
-    let mut state = JobState::new(plan, Film::new(16, 8), &HashSet::new());
-    let now = Instant::now();
-    let ids: Vec<String> = (0..3)
-        .map(|i| state.join(&format!("w{i}"), "127.0.0.1:1", 1, now).unwrap())
-        .collect();
-    let sums = tessera_job::sums::encode_sums(&[tessera_job::PixelSum::default(); 16]);
-    let seeds: Vec<(u8, Vec<u8>)> = vec![
-        (
-            0,
-            JoinRequest {
-                protocol_version: PROTOCOL_VERSION,
-                worker_name: "x".into(),
-                threads: 2,
-                estimator_version: tessera_job::ESTIMATOR_VERSION,
-            }
-            .encode_to_vec(),
-        ),
-        (
-            1,
-            FetchBundleRequest {
-                worker_id: ids[0].clone(),
-                bundle_hash: vec![1; 32],
-            }
-            .encode_to_vec(),
-        ),
-        (
-            2,
-            LeaseRequest {
-                worker_id: ids[0].clone(),
-                samples_per_second: 1000.0,
-                batches_in_hand: 3,
-            }
-            .encode_to_vec(),
-        ),
-        (
-            3,
-            HeartbeatRequest {
-                worker_id: ids[1].clone(),
-            }
-            .encode_to_vec(),
-        ),
-        (
-            4,
-            SubmitRequest {
-                worker_id: ids[0].clone(),
-                batches: vec![BatchSums {
-                    tile: 1,
-                    pass: 0,
-                    sums,
-                    stats: Some(RenderStats {
-                        rays: 5,
-                        segments: 3,
-                        paths: 2,
-                        non_finite: 0,
-                    }),
-                }],
-            }
-            .encode_to_vec(),
-        ),
-        (
-            5,
-            LeaveRequest {
-                worker_id: ids[2].clone(),
-                reason: "bye".into(),
-            }
-            .encode_to_vec(),
-        ),
-    ];
-    let mut rng = Rng(0x5eed_0002);
-    let (start, limit) = (Instant::now(), budget());
-    let mut runs = 0u64;
-    while start.elapsed() < limit {
-        let (kind, seed) = &seeds[rng.below(seeds.len())];
-        let bytes = if rng.below(8) == 0 {
-            (0..rng.below(256)).map(|_| rng.next() as u8).collect()
-        } else {
-            mutate(&mut rng, seed)
-        };
-        let t = now + Duration::from_millis(runs);
-        let result = catch_unwind(AssertUnwindSafe(|| match kind {
-            0 => {
-                if let Ok(m) = JoinRequest::decode(bytes.as_slice()) {
-                    let _ = state.join(&m.worker_name, "127.0.0.1:2", m.threads, t);
-                }
-            }
-            1 => {
-                if let Ok(m) = FetchBundleRequest::decode(bytes.as_slice()) {
-                    let _ = state.heartbeat(&m.worker_id, t);
-                }
-            }
-            2 => {
-                if let Ok(m) = LeaseRequest::decode(bytes.as_slice()) {
-                    let _ = state.lease(&m.worker_id, m.samples_per_second, m.batches_in_hand, t);
-                }
-            }
-            3 => {
-                if let Ok(m) = HeartbeatRequest::decode(bytes.as_slice()) {
-                    let _ = state.heartbeat(&m.worker_id, t);
-                }
-            }
-            4 => {
-                if let Ok(m) = SubmitRequest::decode(bytes.as_slice()) {
-                    for b in m.batches {
-                        let s = b.stats.unwrap_or_default();
-                        let stats = PathStats {
-                            rays: s.rays,
-                            segments: s.segments,
-                            paths: s.paths,
-                            non_finite: s.non_finite,
-                            ..Default::default()
-                        };
-                        let _ = state.submit(
-                            &m.worker_id,
-                            BatchId {
-                                tile: b.tile,
-                                pass: b.pass,
-                            },
-                            &b.sums,
-                            stats,
-                            t,
-                        );
-                    }
-                }
-            }
-            _ => {
-                if let Ok(m) = LeaveRequest::decode(bytes.as_slice()) {
-                    let _ = state.leave(&m.worker_id, &m.reason);
-                }
-            }
+    // Any panic on a thread of the service fails the test (the scene loader's test, running
+    // beside this one, catches panics of the OBJ reader on purpose: those are not counted).
+    let panics = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let seen = panics.clone();
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if std::thread::current().name() != Some("fuzz_the_scene_loader") {
+            seen.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        }
+        default_hook(info);
+    }));
+    let dir = TempDir::new("fuzz-rpc");
+    let bundle = tessera_scene::bundle::embedded_default();
+    let description = tessera_scene::load(&bundle).unwrap();
+    let config = tessera_coordinator::JobConfig {
+        width: description.width,
+        height: description.height,
+        settings: tessera_job::RenderSettings {
+            spp: 4,
+            ..description.settings
+        },
+        bundle,
+        tile_size: 16,
+        batch_spp: 2,
+        output: dir.path().join("fuzz.exr"),
+        state_dir: Some(dir.path().join("state")),
+        fresh: true,
+        checkpoint: None,
+        token: Some("fuzz-token".into()),
+        tls: None,
+    };
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let runs = rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let url = format!("http://{}", listener.local_addr().unwrap());
+        let coordinator =
+            tessera_coordinator::Coordinator::start(config, tessera_coordinator::events::discard())
+                .unwrap();
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let serving = tokio::spawn(coordinator.serve(listener, async {
+            let _ = stopped.await;
         }));
-        assert!(result.is_ok(), "message kind {kind} panicked on {bytes:?}");
-        state.expire(t);
-        runs += 1;
-    }
-    assert!(
-        state
-            .film()
-            .pixels
-            .iter()
-            .all(|p| p.mean().iter().all(|v| v.is_finite()))
+        let channel = tonic::transport::Endpoint::from_shared(url)
+            .unwrap()
+            .connect()
+            .await
+            .unwrap();
+        let grpc = tonic::client::Grpc::new(channel);
+        let join = JoinRequest {
+            protocol_version: PROTOCOL_VERSION,
+            worker_name: "x".into(),
+            threads: 2,
+            estimator_version: tessera_job::ESTIMATOR_VERSION,
+        };
+        let mut ids = Vec::new();
+        for _ in 0..3 {
+            let reply = call_raw(&grpc, PATHS[0], join.encode_to_vec(), true)
+                .await
+                .unwrap();
+            ids.push(
+                JoinReply::decode(reply.get_ref().as_slice())
+                    .unwrap()
+                    .worker_id,
+            );
+        }
+        let lease = LeaseRequest {
+            worker_id: ids[0].clone(),
+            samples_per_second: 1000.0,
+            batches_in_hand: 3,
+        };
+        let leased = call_raw(&grpc, PATHS[2], lease.encode_to_vec(), true)
+            .await
+            .unwrap();
+        let batch = LeaseReply::decode(leased.get_ref().as_slice())
+            .unwrap()
+            .batches[0];
+        let sums = tessera_job::sums::encode_sums(&vec![
+            tessera_job::PixelSum::default();
+            (batch.width * batch.height) as usize
+        ]);
+        let seeds: Vec<(usize, Vec<u8>)> = vec![
+            (0, join.encode_to_vec()),
+            (
+                1,
+                FetchBundleRequest {
+                    worker_id: ids[0].clone(),
+                    bundle_hash: vec![1; 32],
+                }
+                .encode_to_vec(),
+            ),
+            (2, lease.encode_to_vec()),
+            (
+                3,
+                HeartbeatRequest {
+                    worker_id: ids[1].clone(),
+                }
+                .encode_to_vec(),
+            ),
+            (
+                4,
+                SubmitRequest {
+                    worker_id: ids[0].clone(),
+                    batches: vec![BatchSums {
+                        tile: batch.tile,
+                        pass: batch.pass,
+                        sums,
+                        stats: Some(RenderStats {
+                            rays: 5,
+                            segments: 3,
+                            paths: 2,
+                            non_finite: 0,
+                        }),
+                    }],
+                }
+                .encode_to_vec(),
+            ),
+            (
+                5,
+                LeaveRequest {
+                    worker_id: ids[2].clone(),
+                    reason: "bye".into(),
+                }
+                .encode_to_vec(),
+            ),
+        ];
+        let mut rng = Rng(0x5eed_0002);
+        let (start, limit) = (Instant::now(), budget());
+        let mut runs = 0u64;
+        while start.elapsed() < limit {
+            let (kind, seed) = &seeds[rng.below(seeds.len())];
+            let bytes = if rng.below(8) == 0 {
+                (0..rng.below(256)).map(|_| rng.next() as u8).collect()
+            } else {
+                mutate(&mut rng, seed)
+            };
+            // Most calls carry the token, some none: both paths are fuzzed.
+            let _ = call_raw(&grpc, PATHS[*kind], bytes, rng.below(16) != 0).await;
+            runs += 1;
+        }
+        // Still answering.
+        call_raw(&grpc, PATHS[0], join.encode_to_vec(), true)
+            .await
+            .expect("the service answers after fuzzing");
+        let _ = stop.send(());
+        let summary = serving.await.unwrap().unwrap();
+        assert!(!summary.complete);
+        runs
+    });
+    let _ = std::panic::take_hook();
+    assert_eq!(
+        panics.load(std::sync::atomic::Ordering::SeqCst),
+        0,
+        "the service panicked"
     );
+    let image = tessera_job::exr::read_rgb(&dir.path().join("fuzz.exr")).unwrap();
+    assert!(image.rgb.iter().flatten().all(|v| v.is_finite()));
     eprintln!("rpc messages: {runs} inputs");
     assert!(runs > 1000);
 }
