@@ -783,6 +783,41 @@ mod tests {
     }
 
     #[test]
+    fn status_shows_progress_and_every_worker() {
+        let mut s = state();
+        let t = Instant::now();
+        let a = s.join("alpha", "10.0.0.1:1", 4, t).unwrap();
+        let b = s.join("beta", "10.0.0.2:1", 2, t).unwrap();
+        let lease = s.lease(&a, 5000.0, 0, t).unwrap();
+        let first = lease.batches[0];
+        let bytes = sums(&s, first, 1.0);
+        s.submit(&a, first, &bytes, PathStats::default(), t)
+            .unwrap();
+        let status = s.status(t + Duration::from_secs(2));
+        assert_eq!(status.samples_done, s.plan().batch_samples(first));
+        assert_eq!(status.total_samples, 8 * 4 * 4);
+        assert_eq!((status.batch_count, status.complete), (4, false));
+        assert_eq!(status.counters.merged, 1);
+        let names: Vec<&str> = status.workers.iter().map(|w| w.name.as_str()).collect();
+        assert_eq!(names, ["alpha", "beta"]);
+        let wa = &status.workers[0];
+        assert_eq!((wa.id.as_str(), wa.threads), (a.as_str(), 4));
+        assert_eq!(wa.batches_held, lease.batches.len() - 1);
+        assert_eq!(wa.samples_per_second, 5000.0);
+        assert!((wa.silent_secs - 2.0).abs() < 1e-9);
+        assert_eq!(status.workers[1].id, b);
+        assert_eq!(
+            s.progress(),
+            Event::Progress {
+                samples_done: status.samples_done,
+                total: status.total_samples,
+                resumed: 0,
+                workers: 2
+            }
+        );
+    }
+
+    #[test]
     fn lease_size_follows_the_workers_throughput() {
         let mut s = JobState::new(
             Plan::new(64, 64, 4, 64, 1),
