@@ -180,12 +180,19 @@ impl Triangle {
         (p, err)
     }
 
-    /// A uniform point on the triangle from `u` in [0,1)²: barycentrics `(1 − s, s(1 − u₂), s u₂)`
-    /// with `s = √u₁`. Its density is `1 / area` per unit area.
-    pub fn sample_uniform(&self, u: (f32, f32)) -> (Vec3A, Vec3A) {
+    /// The barycentrics of a uniform point on the triangle from `u` in [0,1)²:
+    /// `(1 − s, s(1 − u₂), s u₂)` with `s = √u₁`.
+    #[inline]
+    pub fn uniform_barycentrics(&self, u: (f32, f32)) -> [f32; 3] {
         let s = u.0.sqrt();
-        let b = [1.0 - s, s * (1.0 - u.1), s * u.1];
-        self.point_with_error(b, 6)
+        [1.0 - s, s * (1.0 - u.1), s * u.1]
+    }
+
+    /// A uniform point on the triangle from `u` in [0,1)² (see
+    /// [`uniform_barycentrics`](Self::uniform_barycentrics)), with its error bound. Its density
+    /// is `1 / area` per unit area.
+    pub fn sample_uniform(&self, u: (f32, f32)) -> (Vec3A, Vec3A) {
+        self.point_with_error(self.uniform_barycentrics(u), 6)
     }
 }
 

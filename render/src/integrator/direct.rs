@@ -4,17 +4,18 @@
 use glam::Vec3A;
 use tessera_job::PathStats;
 
-use crate::geometry::offset_ray_origin;
+use super::visibility::Visibility;
 use crate::light::{LightSampler, LightSamplers};
 use crate::material::{Bsdf, Frame};
 use crate::scene::Scene;
 
-/// A shadow ray stops this fraction of its length short of the emitter (pbrt-v4's value).
-pub const SHADOW_EPSILON: f32 = 1e-4;
-
 /// Where a path meets a surface, ready for shading.
 #[derive(Clone, Copy, Debug)]
 pub struct SurfacePoint {
+    /// The triangle it lies on.
+    pub prim: u32,
+    /// Its barycentric weights on that triangle.
+    pub b: [f32; 3],
     pub p: Vec3A,
     /// A bound on the rounding error of each coordinate of `p`.
     pub p_error: Vec3A,
@@ -31,6 +32,8 @@ impl SurfacePoint {
         let ng = scene.normals[prim as usize];
         let n = if ng.dot(wo) >= 0.0 { ng } else { -ng };
         SurfacePoint {
+            prim,
+            b,
             p,
             p_error,
             n,
@@ -41,10 +44,12 @@ impl SurfacePoint {
 
 /// `L_direct(p, o)` with ONE emitter sample: `Le f_r V |cosθ| cosθ_r / (|pr|² pdf(r))`, with
 /// `pdf(r) = pmf(s) / A_s` per unit area. `wo` is local to `sp.frame`. Zero when the point on
-/// the emitter faces away, the BSDF sends nothing toward it, or it is occluded.
+/// the emitter faces away, the BSDF sends nothing toward it, or `visibility` finds the segment
+/// to it blocked.
 #[allow(clippy::too_many_arguments)]
 #[inline]
 pub fn estimate_direct(
+    visibility: &impl Visibility,
     scene: &Scene,
     lights: &LightSamplers,
     sp: &SurfacePoint,
@@ -73,17 +78,7 @@ pub fn estimate_direct(
     let cos_theta = sp.n.dot(wi).abs();
     let geometry_term = cos_theta * cos_theta_r / dist2;
 
-    // Trace one shadow ray between the two offset endpoints.
-    let from = offset_ray_origin(sp.p, sp.p_error, sp.n, wi);
-    let to = offset_ray_origin(r.p, r.p_error, emitter.normal, -wi);
-    let d = to - from;
-    let len = d.length();
-    stats.rays += 1;
-    if !(len > 0.0)
-        || scene
-            .bvh
-            .occluded(from, d / len, len * (1.0 - SHADOW_EPSILON))
-    {
+    if visibility.occluded(scene, sp, &r, emitter, wi, stats) {
         return Vec3A::ZERO;
     }
     emitter.le * f.colour * (f.scale * geometry_term / r.pdf_area)

@@ -7,6 +7,7 @@ use tessera_job::{PathStats, RenderSettings};
 
 use super::direct::{SurfacePoint, estimate_direct};
 use super::roulette::{RR_START_DEPTH, russian_roulette};
+use super::visibility::{BvhVisibility, Visibility};
 use crate::geometry::offset_ray_origin;
 use crate::light::LightSamplers;
 use crate::sampler::Sampler;
@@ -67,6 +68,30 @@ pub fn radiance(
     sampler: &mut Sampler,
     stats: &mut PathStats,
 ) -> Vec3A {
+    radiance_with(
+        &BvhVisibility,
+        scene,
+        lights,
+        settings,
+        origin,
+        dir,
+        sampler,
+        stats,
+    )
+}
+
+/// [`radiance`] with the shadow rays' test `visibility`.
+#[allow(clippy::too_many_arguments)]
+pub fn radiance_with(
+    visibility: &impl Visibility,
+    scene: &Scene,
+    lights: &LightSamplers,
+    settings: &RenderSettings,
+    origin: Vec3A,
+    dir: Vec3A,
+    sampler: &mut Sampler,
+    stats: &mut PathStats,
+) -> Vec3A {
     let max_depth = settings.max_depth.unwrap_or(u32::MAX);
     let mut path = PathState {
         l: Vec3A::ZERO,
@@ -103,7 +128,9 @@ pub fn radiance(
 
         // Sample one emitter for direct lighting.
         path.l += path.beta
-            * estimate_direct(scene, lights, &sp, bsdf, wo_local, u.light, u.point, stats);
+            * estimate_direct(
+                visibility, scene, lights, &sp, bsdf, wo_local, u.light, u.point, stats,
+            );
         if path.depth + 1 >= max_depth {
             break;
         }

@@ -10,8 +10,8 @@ use glam::Vec3A;
 
 use tessera_job::{PathStats, RenderSettings};
 
-use super::direct::SHADOW_EPSILON;
 use super::roulette::{RR_MAX, RR_MIN, RR_START_DEPTH};
+use super::visibility::SHADOW_EPSILON;
 use crate::geometry::offset_ray_origin;
 use crate::light::{LightSampler, LightSamplers};
 use crate::material::{Frame, cosine_hemisphere};

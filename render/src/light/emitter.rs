@@ -27,6 +27,8 @@ pub struct Emitter {
 /// A point sampled on an emitter.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EmitterSample {
+    /// Its barycentric weights on the emitting triangle.
+    pub b: [f32; 3],
     pub p: Vec3A,
     /// A bound on the rounding error of each coordinate of `p`.
     pub p_error: Vec3A,
@@ -60,8 +62,10 @@ impl Emitter {
     /// probability `pmf`: density `pmf / A` per unit area.
     #[inline]
     pub fn sample(&self, pmf: f32, u: (f32, f32)) -> EmitterSample {
-        let (p, p_error) = self.shape.sample_uniform(u);
+        let b = self.shape.uniform_barycentrics(u);
+        let (p, p_error) = self.shape.point_with_error(b, 6);
         EmitterSample {
+            b,
             p,
             p_error,
             pdf_area: pmf / self.area,
