@@ -8,7 +8,7 @@ use glam::Vec3A;
 use rayon::prelude::*;
 use tessera_job::{Film, PathStats, PixelSum, RenderSettings, Tile, plan_tiles};
 
-use crate::integrator;
+use crate::integrator::{self, Visibility};
 use crate::light::LightSamplers;
 use crate::sampler::Sampler;
 use crate::scene::Scene;
@@ -171,4 +171,111 @@ pub fn directly_visible_emitter_mask(scene: &Scene) -> Vec<bool> {
             })
         })
         .collect()
+}
+
+/// Sums over samples of one region of the image (see [`paired_difference`]), in the mean of
+/// the three channels.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairedSums {
+    pub samples: u64,
+    /// Σ L estimated with the first visibility test.
+    pub first: f64,
+    /// Σ (L_second − L_first) and Σ (L_second − L_first)².
+    pub diff: f64,
+    pub diff_sq: f64,
+}
+
+impl PairedSums {
+    fn add(&mut self, o: &PairedSums) {
+        self.samples += o.samples;
+        self.first += o.first;
+        self.diff += o.diff;
+        self.diff_sq += o.diff_sq;
+    }
+
+    /// The second estimate's mean relative to the first's, minus one, with its standard error
+    /// (from the spread of the per-sample differences): `(relative, standard error)`.
+    pub fn relative_difference(&self) -> (f64, f64) {
+        let n = self.samples as f64;
+        if n < 2.0 || self.first <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let mean = self.diff / n;
+        let var = (self.diff_sq / n - mean * mean).max(0.0) * n / (n - 1.0);
+        let m = self.first / n;
+        (mean / m, (var / n).sqrt() / m)
+    }
+}
+
+/// Render every sample of `scene` twice with the very same random numbers — its shadow rays
+/// tested by `first`, then by `second` — and sum the difference per region: the material the
+/// sample's camera ray hits first (`None`: nothing). The paths are the same (a shadow ray's
+/// answer does not steer a path), so the difference is the visibility decisions alone, free of
+/// sampling noise between the two.
+pub fn paired_difference(
+    scene: &Scene,
+    settings: &RenderSettings,
+    first: &impl Visibility,
+    second: &impl Visibility,
+) -> std::collections::BTreeMap<Option<u32>, PairedSums> {
+    use std::collections::BTreeMap;
+    let lights = LightSamplers::new(settings.light_sampler, &scene.emitters);
+    let eye = scene.camera.eye();
+    let mean3 = |v: Vec3A| (v.x as f64 + v.y as f64 + v.z as f64) / 3.0;
+    let rows: Vec<BTreeMap<Option<u32>, PairedSums>> = (0..scene.height)
+        .into_par_iter()
+        .map(|y| {
+            let mut out: BTreeMap<Option<u32>, PairedSums> = BTreeMap::new();
+            let mut stats = PathStats::default();
+            for x in 0..scene.width {
+                let pixel = y as u64 * scene.width as u64 + x as u64;
+                for index in 0..settings.spp {
+                    let estimate =
+                        |visibility: &dyn Fn(&mut Sampler, Vec3A, &mut PathStats) -> Vec3A,
+                         stats: &mut PathStats| {
+                            let mut sampler =
+                                Sampler::new(settings.sampler, settings.seed, pixel, index);
+                            let (u, v) = sampler.get_2d();
+                            let dir = scene.camera.direction(x as f32 + u, y as f32 + v);
+                            (dir, visibility(&mut sampler, dir, stats))
+                        };
+                    let (dir, a) = estimate(
+                        &|s, dir, st| {
+                            integrator::radiance_with(
+                                first, scene, &lights, settings, eye, dir, s, st,
+                            )
+                        },
+                        &mut stats,
+                    );
+                    let (_, b) = estimate(
+                        &|s, dir, st| {
+                            integrator::radiance_with(
+                                second, scene, &lights, settings, eye, dir, s, st,
+                            )
+                        },
+                        &mut stats,
+                    );
+                    let region = scene
+                        .bvh
+                        .closest(eye, dir, f32::INFINITY)
+                        .map(|h| scene.mesh.material_of[h.prim as usize]);
+                    let (a, b) = (mean3(a), mean3(b));
+                    out.entry(region).or_default().add(&PairedSums {
+                        samples: 1,
+                        first: a,
+                        diff: b - a,
+                        diff_sq: (b - a) * (b - a),
+                    });
+                }
+            }
+            out
+        })
+        .collect();
+    let mut all: BTreeMap<Option<u32>, PairedSums> = BTreeMap::new();
+    for row in rows {
+        for (k, v) in row {
+            all.entry(k).or_default().add(&v);
+        }
+    }
+    all
 }

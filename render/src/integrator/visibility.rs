@@ -57,6 +57,47 @@ impl Visibility for BvhVisibility {
     }
 }
 
+/// The common alternative to error-bound offsets, kept to measure what it costs: the origin
+/// moved along the geometric normal by `(1 + max|p|) · epsilon` toward the side the ray leaves
+/// on, the target not moved, the ray stopped `shadow_epsilon` of its length short. Near a
+/// concave crease the moved origin can pass the neighbouring triangle, and light leaks.
+#[derive(Clone, Copy, Debug)]
+pub struct NormalOffsetVisibility {
+    pub epsilon: f32,
+    pub shadow_epsilon: f32,
+}
+
+impl NormalOffsetVisibility {
+    /// Mitsuba 3's values (`Interaction::offset_p`, `spawn_ray_to`): `RayEpsilon = 1500 · 2⁻²⁴`
+    /// and `ShadowEpsilon = 10 · RayEpsilon`.
+    pub const MITSUBA: NormalOffsetVisibility = NormalOffsetVisibility {
+        epsilon: 1500.0 / 16_777_216.0,
+        shadow_epsilon: 15000.0 / 16_777_216.0,
+    };
+}
+
+impl Visibility for NormalOffsetVisibility {
+    fn occluded(
+        &self,
+        scene: &Scene,
+        sp: &SurfacePoint,
+        r: &EmitterSample,
+        _emitter: &Emitter,
+        wi: Vec3A,
+        stats: &mut PathStats,
+    ) -> bool {
+        stats.rays += 1;
+        let mag = (1.0 + sp.p.abs().max_element()) * self.epsilon;
+        let from = sp.p + sp.n * mag.copysign(sp.n.dot(wi));
+        let d = r.p - from;
+        let len = d.length();
+        !(len > 0.0)
+            || scene
+                .bvh
+                .occluded(from, d / len, len * (1.0 - self.shadow_epsilon))
+    }
+}
+
 /// The reference: the exact points (the barycentric combinations, in f64, of the triangles'
 /// vertices) joined by a segment tested in f64 against every triangle but the two it joins.
 /// A triangle counts as a blocker if the segment crosses it strictly inside `(ε, 1 − ε)` of its

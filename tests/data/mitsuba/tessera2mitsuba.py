@@ -157,13 +157,17 @@ def main():
             print(f"pass {k + 1}/{a.passes}", file=sys.stderr, flush=True)
         stack = np.stack(images)
         mean = stack.mean(axis=0)
-        mi.util.write_bitmap(a.output, mi.TensorXf(mean.astype(np.float32)))
+        mi.util.write_bitmap(a.output, mi.TensorXf(mean.astype(np.float32)), write_async=False)
         if a.passes > 1:
             var = stack.var(axis=0, ddof=1) / a.passes
             base = a.output[:-4] if a.output.endswith(".exr") else a.output
-            mi.util.write_bitmap(base + ".var.exr", mi.TensorXf(var.astype(np.float32)))
+            mi.util.write_bitmap(base + ".var.exr", mi.TensorXf(var.astype(np.float32)), write_async=False)
     print(f"wrote {a.output} ({per_pass * a.passes} spp)")
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # Dr.Jit's LLVM backend can hang in interpreter shutdown on these machines: leave at once.
+    os._exit(0)
