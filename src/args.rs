@@ -24,6 +24,18 @@ pub struct SettingsArgs {
     /// absent = unbounded with Russian roulette.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub max_depth: Option<u32>,
+    /// Multiple importance sampling between emitter and BSDF sampling: on (the default) | off
+    /// (the seed's estimator, for comparison).
+    #[arg(long, value_parser = parse_on_off)]
+    pub mis: Option<bool>,
+}
+
+fn parse_on_off(s: &str) -> Result<bool, String> {
+    match s {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        _ => Err(format!("{s:?}: expected on | off")),
+    }
 }
 
 impl SettingsArgs {
@@ -42,6 +54,9 @@ impl SettingsArgs {
         }
         if self.max_depth.is_some() {
             s.max_depth = self.max_depth;
+        }
+        if let Some(v) = self.mis {
+            s.mis = v;
         }
         s
     }

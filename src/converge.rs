@@ -34,11 +34,12 @@ pub struct ConvergeArgs {
     /// Time budget of each variant, seconds.
     #[arg(long, default_value_t = 30.0)]
     budget_secs: f64,
-    /// Variants, comma-separated, each LIGHT/SAMPLER/DEPTH: LIGHT uniform|power|spatial,
-    /// SAMPLER sobol|independent, DEPTH rr (unbounded, Russian roulette) or a fixed max_depth.
+    /// Variants, comma-separated, each LIGHT/SAMPLER/DEPTH[/MIS]: LIGHT uniform|power|spatial,
+    /// SAMPLER sobol|independent, DEPTH rr (unbounded, Russian roulette) or a fixed max_depth,
+    /// MIS mis (the default) or nomis (the seed's estimator).
     #[arg(
         long,
-        default_value = "power/sobol/rr,power/independent/rr,uniform/sobol/rr,spatial/sobol/rr,power/sobol/8"
+        default_value = "power/sobol/rr,power/sobol/rr/nomis,power/independent/rr,uniform/sobol/rr,spatial/sobol/rr,power/sobol/8"
     )]
     variants: String,
     /// Output folder.
@@ -64,8 +65,17 @@ fn parse_variants(list: &str) -> Result<Vec<Variant>> {
     list.split(',')
         .map(|v| {
             let parts: Vec<&str> = v.trim().split('/').collect();
-            let [l, s, d] = parts[..] else {
-                bail!("variant {v:?}: expected LIGHT/SAMPLER/DEPTH, e.g. power/sobol/rr");
+            let (l, s, d, m) = match parts[..] {
+                [l, s, d] => (l, s, d, "mis"),
+                [l, s, d, m] => (l, s, d, m),
+                _ => bail!(
+                    "variant {v:?}: expected LIGHT/SAMPLER/DEPTH[/mis|/nomis], e.g. power/sobol/rr"
+                ),
+            };
+            let mis = match m {
+                "mis" => true,
+                "nomis" => false,
+                _ => bail!("variant {v:?}: the fourth part is mis or nomis, not {m:?}"),
             };
             let light_sampler = l
                 .parse::<LightSamplerKind>()
@@ -88,6 +98,7 @@ fn parse_variants(list: &str) -> Result<Vec<Variant>> {
                     light_sampler: Some(light_sampler),
                     sampler: Some(sampler),
                     max_depth,
+                    mis: Some(mis),
                     ..SettingsArgs::default()
                 },
             })
@@ -195,13 +206,18 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
     let (reference, reference_note) = match (&args.reference, args.reference_spp) {
         (Some(p), _) => (exr::read_rgb(p)?, format!("reference {}", p.display())),
         (None, Some(spp)) => {
-            eprintln!("rendering our own reference at {spp} spp (power/sobol/rr)...");
+            tracing::info!(
+                event = "reference",
+                spp,
+                "rendering our own reference at {spp} spp (power/sobol/rr)"
+            );
             let s = RenderSettings {
                 spp,
                 seed: base.seed ^ 0x5eed,
                 light_sampler: LightSamplerKind::Power,
                 sampler: SamplerKind::Sobol,
                 max_depth: None,
+                mis: true,
             };
             let path = args.output.join("reference.exr");
             render_once(&args, &bundle, &scene, s, &path)?;
@@ -368,5 +384,11 @@ mod tests {
                 .contains("best")
         );
         assert!(parse_variants("power/sobol/0").is_err());
+        let v = parse_variants("power/sobol/rr/nomis,spatial/sobol/4/mis").unwrap();
+        assert_eq!(
+            (v[0].settings.mis, v[1].settings.mis),
+            (Some(false), Some(true))
+        );
+        assert!(parse_variants("power/sobol/rr/maybe").is_err());
     }
 }

@@ -31,7 +31,8 @@ pub fn load_description(path: Option<&Path>) -> Result<(Bundle, SceneDescription
 /// [`load_description`], then build the renderable scene.
 pub fn load_bundle_and_scene(path: Option<&Path>) -> Result<(Bundle, Scene)> {
     let (bundle, description) = load_description(path)?;
-    Ok((bundle, Scene::build(description)))
+    let scene = Scene::build(description, &bundle)?;
+    Ok((bundle, scene))
 }
 
 pub fn load_scene(path: Option<&Path>) -> Result<Scene> {

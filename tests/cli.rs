@@ -29,10 +29,37 @@ const TOML: &str = "[camera]\neye = [0.5, 0.5, -2.0]\ntarget = [0.5, 0.3, 0.5]\n
 
 /// Write a scene with `toml`, `obj`, `mtl`, render it, and return the process output.
 fn render_scene(toml: &str, obj: &str, mtl: &str) -> (TempDir, Output) {
+    render_scene_with(toml, obj, mtl, &[])
+}
+
+/// [`render_scene`] with more files (name, bytes) beside the scene.
+fn render_scene_with(
+    toml: &str,
+    obj: &str,
+    mtl: &str,
+    files: &[(&str, &[u8])],
+) -> (TempDir, Output) {
     let dir = TempDir::new("cli");
     dir.write(&[("scene.toml", toml), ("m.obj", obj), ("m.mtl", mtl)]);
+    for (name, bytes) in files {
+        std::fs::write(dir.path().join(name), bytes).unwrap();
+    }
     let out = tessera(dir.path(), &["render", "scene.toml", "-o", "out.exr"]);
     (dir, out)
+}
+
+/// A PNG of one grey pixel.
+fn png_1x1() -> Vec<u8> {
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, 1, 1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder
+        .write_header()
+        .unwrap()
+        .write_image_data(&[128, 128, 128])
+        .unwrap();
+    bytes
 }
 
 /// The render fails with an error naming `file` and containing `needle`; nothing is written.
@@ -238,21 +265,33 @@ fn obj_and_mtl_errors_name_the_line() {
 fn warnings_for_what_is_not_modelled_degenerate_or_dark() {
     let mtl = MTL.replace(
         "Kd 0.5 0.5 0.5",
-        "Kd 0.5 0.5 0.5\nKs 0.3 0.3 0.3\nmap_Kd wood.png\nd 0.5\nillum 7",
+        "Kd 0.5 0.5 0.5\nbump grain.png\nPr 0.4\nrefl -type sphere sky.png",
     );
-    let obj = format!("{OBJ}v 2 2 2\nf 1 1 2\nf 9 9 9\n");
-    let (_dir, out) = render_scene(TOML, &obj, &mtl);
+    let obj = format!("{OBJ}v 2 2 2\nf 1 1 2\nf 9 9 9\ncurv 0 1 1 2\n");
+    let (_dir, out) = render_scene_with(
+        TOML,
+        &obj,
+        &mtl,
+        &[("grain.png", &png_1x1()), ("sky.png", &png_1x1())],
+    );
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
     for needle in [
-        "m.mtl:3: material 'white': `Ks 0.3 0.3 0.3`",
-        "`map_Kd wood.png`",
-        "`d 0.5`",
-        "`illum 7`",
+        // One warning a material, naming each statement and its line.
+        "m.mtl:1: material 'white': not modelled, ignored: `bump grain.png` (line 3); `Pr 0.4` (line 4); `refl -type sphere sky.png` (line 5)",
         "dropped 2 degenerate",
+        "m.obj:17: `curv` is not modelled (1 statement(s)); ignored",
     ] {
         assert!(err.contains(needle), "missing warning {needle:?}: {err}");
     }
+    // A texture that is not there is an error naming it and the statement.
+    let (dir, out) = render_scene(TOML, OBJ, &MTL.replace("Kd 0.5 0.5 0.5", "map_Kd wood.png"));
+    let err = stderr(&out);
+    assert!(
+        !out.status.success() && err.contains("wood.png") && err.contains("m.mtl:2"),
+        "{err}"
+    );
+    assert!(!dir.path().join("out.exr").exists());
     let dark = MTL.replace("Ke 4 4 4", "");
     let (dir, out) = render_scene(TOML, OBJ, &dark);
     assert!(out.status.success());

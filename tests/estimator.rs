@@ -22,6 +22,7 @@ fn settings(spp: u32, sampler: SamplerKind, light_sampler: LightSamplerKind) -> 
         sampler,
         light_sampler,
         max_depth: None,
+        mis: true,
     }
 }
 

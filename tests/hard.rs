@@ -22,6 +22,7 @@ fn settings(spp: u32, light_sampler: LightSamplerKind) -> RenderSettings {
         sampler: SamplerKind::Independent,
         light_sampler,
         max_depth: None,
+        mis: true,
     }
 }
 

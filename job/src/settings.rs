@@ -26,6 +26,11 @@ pub struct RenderSettings {
     /// emitters, 2 adds direct lighting. `None` (the default) = unbounded, Russian roulette only.
     /// A bound drops the light of longer paths: it is biased.
     pub max_depth: Option<u32>,
+    /// Multiple importance sampling (the default): emission found by BSDF-sampled rays counts
+    /// too, each path's light weighted by Veach's power heuristic between the emitter and the
+    /// BSDF strategy. Off: the seed's estimator (emission only on camera rays and after Dirac
+    /// bounces, all other light by emitter sampling), kept for comparison.
+    pub mis: bool,
 }
 
 impl Default for RenderSettings {
@@ -36,6 +41,7 @@ impl Default for RenderSettings {
             light_sampler: LightSamplerKind::Power,
             sampler: SamplerKind::Sobol,
             max_depth: None,
+            mis: true,
         }
     }
 }
@@ -65,6 +71,11 @@ impl RenderSettings {
             });
         }
         Ok(())
+    }
+
+    /// `mis` in words: `on` or `off`.
+    pub fn mis_name(&self) -> &'static str {
+        if self.mis { "on" } else { "off" }
     }
 
     /// `max_depth` in words: the number, or `unbounded`.

@@ -29,6 +29,7 @@ impl From<&tessera_job::RenderSettings> for wire::RenderSettings {
                 S::Sobol => wire::Sampler::Sobol,
             } as i32,
             max_depth: s.max_depth.unwrap_or(0),
+            mis: s.mis,
         }
     }
 }
@@ -65,6 +66,7 @@ impl TryFrom<wire::RenderSettings> for tessera_job::RenderSettings {
             light_sampler,
             sampler,
             max_depth: (s.max_depth > 0).then_some(s.max_depth),
+            mis: s.mis,
         };
         settings
             .validate()
@@ -179,13 +181,14 @@ mod tests {
     fn settings_round_trip_and_bad_ones_are_named() {
         for &light_sampler in LightSamplerKind::ALL {
             for &sampler in SamplerKind::ALL {
-                for max_depth in [None, Some(1), Some(9)] {
+                for (max_depth, mis) in [(None, true), (Some(1), false), (Some(9), true)] {
                     let s = RenderSettings {
                         spp: 77,
                         seed: 1 << 40,
                         light_sampler,
                         sampler,
                         max_depth,
+                        mis,
                     };
                     let wire = wire::RenderSettings::from(&s);
                     assert_eq!(RenderSettings::try_from(wire), Ok(s));

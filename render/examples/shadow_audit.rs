@@ -17,7 +17,7 @@ use glam::Vec3A;
 use tessera_job::{PathStats, RenderSettings, SamplerKind};
 use tessera_render::Scene;
 use tessera_render::geometry::offset_ray_origin;
-use tessera_render::integrator::direct::SurfacePoint;
+use tessera_render::integrator::surface::SurfacePoint;
 use tessera_render::integrator::visibility::NormalOffsetVisibility;
 use tessera_render::integrator::visibility::SHADOW_EPSILON;
 use tessera_render::integrator::{BvhVisibility, ExactVisibility, Visibility};

@@ -133,6 +133,19 @@ impl Bvh {
     /// Closest hit with `0 < t < t_max` along the unit direction `dir`.
     #[inline]
     pub fn closest(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> Option<Hit> {
+        self.closest_where(origin, dir, t_max, |_, _| true)
+    }
+
+    /// Closest hit with `0 < t < t_max` whose triangle and barycentrics `accept` takes (a
+    /// cut-out's transparent texel is not a hit).
+    #[inline]
+    pub fn closest_where(
+        &self,
+        origin: Vec3A,
+        dir: Vec3A,
+        t_max: f32,
+        accept: impl Fn(u32, [f32; 3]) -> bool,
+    ) -> Option<Hit> {
         let cwbvh = self.cwbvh.as_ref()?;
         let ray = PreparedRay::new(origin, dir);
         let mut best: Option<Hit> = None;
@@ -142,7 +155,7 @@ impl Bvh {
             self.obvhs_ray(origin, dir, t_max),
             &mut hit,
             |r, id| match self.tris[id].intersect(&ray, r.tmax * k) {
-                Some(h) => {
+                Some(h) if accept(self.order[id], h.b) => {
                     best = Some(Hit {
                         prim: id as u32,
                         t: h.t,
@@ -150,7 +163,7 @@ impl Bvh {
                     });
                     h.t * inv_k
                 }
-                None => f32::INFINITY,
+                _ => f32::INFINITY,
             },
         );
         best.map(|h| Hit {
@@ -163,6 +176,18 @@ impl Bvh {
     /// (the shadow-ray query: stops at the first hit found).
     #[inline]
     pub fn occluded(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> bool {
+        self.occluded_where(origin, dir, t_max, |_, _| true)
+    }
+
+    /// [`occluded`](Self::occluded) counting only hits that `accept` takes.
+    #[inline]
+    pub fn occluded_where(
+        &self,
+        origin: Vec3A,
+        dir: Vec3A,
+        t_max: f32,
+        accept: impl Fn(u32, [f32; 3]) -> bool,
+    ) -> bool {
         let Some(cwbvh) = self.cwbvh.as_ref() else {
             return false;
         };
@@ -171,8 +196,8 @@ impl Bvh {
         let inv_k = self.inv_k;
         !cwbvh.ray_traverse_miss(self.obvhs_ray(origin, dir, t_max), |r, id| {
             match self.tris[id].intersect(&ray, r.tmax * k) {
-                Some(h) => h.t * inv_k,
-                None => f32::INFINITY,
+                Some(h) if accept(self.order[id], h.b) => h.t * inv_k,
+                _ => f32::INFINITY,
             }
         })
     }

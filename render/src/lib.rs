@@ -21,6 +21,7 @@ pub mod material;
 pub mod render;
 pub mod sampler;
 pub mod scene;
+pub mod texture;
 
 pub use light::{Emitter, LightSamplers};
 pub use scene::Scene;

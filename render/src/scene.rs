@@ -2,15 +2,19 @@
 //! each triangle's geometric normal, the materials as BSDFs, the emitters, and the BVH. Built
 //! once per scene, immutable afterwards and shared by all render threads.
 
+use std::collections::HashMap;
+
 use glam::Vec3A;
 use tessera_job::{Bundle, RenderSettings};
 use tessera_scene::{Mesh, SceneDescription, SceneError};
 
-use crate::bvh::{Bvh, BvhPreset};
+use crate::bvh::{Bvh, BvhPreset, Hit};
 use crate::camera::Camera;
 use crate::geometry::Triangle;
 use crate::light::Emitter;
 use crate::material::Material;
+use crate::sampler::mix64;
+use crate::texture::Texture;
 
 pub struct Scene {
     pub name: String,
@@ -23,19 +27,24 @@ pub struct Scene {
     /// Unit geometric normal of each triangle (counter-clockwise winding).
     pub normals: Vec<Vec3A>,
     pub materials: Vec<Material>,
+    pub textures: Vec<Texture>,
+    /// Sorted by triangle (they are built in mesh order).
     pub emitters: Vec<Emitter>,
     pub bvh: Bvh,
+    /// Some material is a cut-out: hits are tested against its opacity.
+    pub has_cutouts: bool,
     pub warnings: Vec<String>,
 }
 
 impl Scene {
     /// Load, check and build a scene from its bundle; user errors name file and line or field.
     pub fn load(bundle: &Bundle) -> Result<Scene, SceneError> {
-        Ok(Scene::build(tessera_scene::load(bundle)?))
+        Scene::build(tessera_scene::load(bundle)?, bundle)
     }
 
-    /// Make a checked description renderable: normals, materials, emitters, BVH.
-    pub fn build(desc: SceneDescription) -> Scene {
+    /// Make a checked description renderable: normals, materials (their textures decoded from
+    /// `bundle`), emitters, BVH.
+    pub fn build(desc: SceneDescription, bundle: &Bundle) -> Result<Scene, SceneError> {
         let SceneDescription {
             name,
             camera,
@@ -51,7 +60,43 @@ impl Scene {
             .iter()
             .map(|t| t.normal().expect("degenerate triangles were dropped"))
             .collect();
-        let materials: Vec<Material> = materials.iter().map(Material::from_desc).collect();
+        let mut textures: Vec<Texture> = Vec::new();
+        let mut by_key: HashMap<String, u32> = HashMap::new();
+        let mut failure: Option<SceneError> = None;
+        let materials: Vec<Material> = materials
+            .iter()
+            .map(|d| {
+                Material::from_desc(d, &mut |t| {
+                    let key = format!(
+                        "{}|{}|{:?}|{:?}|{}",
+                        t.file, t.srgb, t.scale, t.offset, t.clamp
+                    );
+                    *by_key.entry(key).or_insert_with(|| {
+                        let bytes = bundle.file(&t.file).unwrap_or_default();
+                        match Texture::decode(bytes, t) {
+                            Ok(tex) => textures.push(tex),
+                            Err(e) => {
+                                failure.get_or_insert(SceneError::new(
+                                    &t.file,
+                                    format!("cannot decode the texture: {e}"),
+                                ));
+                                textures.push(Texture::from_texels(
+                                    1,
+                                    1,
+                                    vec![[0, 0, 0, 255]],
+                                    false,
+                                ));
+                            }
+                        }
+                        textures.len() as u32 - 1
+                    })
+                })
+            })
+            .collect();
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        let has_cutouts = materials.iter().any(|m| m.cutout.is_some());
         let emitters: Vec<Emitter> = triangles
             .iter()
             .enumerate()
@@ -66,7 +111,7 @@ impl Scene {
             })
             .collect();
         let bvh = Bvh::build(&triangles, BvhPreset::default());
-        Scene {
+        Ok(Scene {
             name,
             camera: Camera::from_spec(&camera, width, height),
             width,
@@ -75,10 +120,80 @@ impl Scene {
             mesh,
             normals,
             materials,
+            textures,
             emitters,
             bvh,
+            has_cutouts,
             warnings,
+        })
+    }
+
+    /// Texture coordinates at barycentrics `b` of triangle `prim`, if its face has them.
+    #[inline]
+    pub fn uv(&self, prim: u32, b: [f32; 3]) -> Option<[f32; 2]> {
+        let t = self.mesh.triangle_uvs(prim as usize)?;
+        Some([
+            t[0][0] * b[0] + t[1][0] * b[1] + t[2][0] * b[2],
+            t[0][1] * b[0] + t[1][1] * b[1] + t[2][1] * b[2],
+        ])
+    }
+
+    /// Whether a ray (`origin`, `dir`) meeting triangle `prim` at `b` stops there: always,
+    /// unless its material is a cut-out, where it stops with probability the opacity there —
+    /// decided by a hash of the ray and the triangle, so the same ray always decides the same.
+    #[inline]
+    fn stops(&self, origin: Vec3A, dir: Vec3A, prim: u32, b: [f32; 3]) -> bool {
+        let m = self.material(prim);
+        if m.cutout.is_none() {
+            return true;
         }
+        let opacity = m.opacity(&self.textures, self.uv(prim, b));
+        if opacity >= 1.0 {
+            return true;
+        }
+        if !(opacity > 0.0) {
+            return false;
+        }
+        let mut h = prim as u64;
+        for v in [origin.x, origin.y, origin.z, dir.x, dir.y, dir.z] {
+            h = mix64(h ^ v.to_bits() as u64);
+        }
+        ((h >> 40) as f32 / (1u64 << 24) as f32) < opacity
+    }
+
+    /// The closest surface along the ray with `0 < t < t_max` (unit `dir`), cut-outs passed
+    /// through where transparent.
+    #[inline]
+    pub fn closest(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> Option<Hit> {
+        if self.has_cutouts {
+            self.bvh.closest_where(origin, dir, t_max, |prim, b| {
+                self.stops(origin, dir, prim, b)
+            })
+        } else {
+            self.bvh.closest(origin, dir, t_max)
+        }
+    }
+
+    /// Whether a surface lies on the segment `0 < t < t_max` (unit `dir`), cut-outs passed
+    /// through where transparent.
+    #[inline]
+    pub fn occluded(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> bool {
+        if self.has_cutouts {
+            self.bvh.occluded_where(origin, dir, t_max, |prim, b| {
+                self.stops(origin, dir, prim, b)
+            })
+        } else {
+            self.bvh.occluded(origin, dir, t_max)
+        }
+    }
+
+    /// The index in [`emitters`](Self::emitters) of the emitter that triangle `prim` is, if
+    /// it is one.
+    #[inline]
+    pub fn emitter_index(&self, prim: u32) -> Option<usize> {
+        self.emitters
+            .binary_search_by_key(&prim, |e| e.triangle)
+            .ok()
     }
 
     /// Rebuild the BVH with another preset (the benchmark compares them).

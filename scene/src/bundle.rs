@@ -1,6 +1,6 @@
 //! Collecting a scene bundle from disk: the scene file and exactly the files it references
-//! (OBJ meshes and their MTL libraries), by path relative to the scene file's folder; none may
-//! leave that folder. And the embedded default scene.
+//! (OBJ meshes, their MTL libraries, and the textures those name), by path relative to the
+//! scene file's folder; none may leave that folder. And the embedded default scene.
 
 use std::collections::BTreeMap;
 use std::path::{Component, Path, PathBuf};
@@ -72,10 +72,21 @@ pub fn read(scene_path: &Path) -> Result<Bundle, SceneError> {
         for lib in mtllibs(&bytes) {
             let mtl = join_relative(&obj, &lib);
             let mtl = relative_path(&obj_shown, "mtllib", &mtl)?;
-            if let std::collections::btree_map::Entry::Vacant(slot) = bundle.files.entry(mtl) {
-                let data = read_file(&dir, slot.key(), &obj_shown)?;
-                slot.insert(data);
+            if bundle.files.contains_key(&mtl) {
+                continue;
             }
+            let mtl_shown = dir.join(&mtl).display().to_string();
+            let data = read_file(&dir, &mtl, &obj_shown)?;
+            // The textures its map statements name, relative to the library's folder.
+            for (line, name) in crate::mtl::texture_files(&String::from_utf8_lossy(&data)) {
+                let tex = relative_path(&mtl_shown, "texture", &join_relative(&mtl, &name))
+                    .map_err(|e| SceneError::at(&mtl_shown, line, e.message))?;
+                if let std::collections::btree_map::Entry::Vacant(slot) = bundle.files.entry(tex) {
+                    let bytes = read_file(&dir, slot.key(), &format!("{mtl_shown}:{line}"))?;
+                    slot.insert(bytes);
+                }
+            }
+            bundle.files.insert(mtl, data);
         }
         bundle.files.insert(obj, bytes);
     }

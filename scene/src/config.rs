@@ -44,6 +44,7 @@ pub(crate) struct RenderSection {
     pub light_sampler: Option<String>,
     pub sampler: Option<String>,
     pub max_depth: Option<i64>,
+    pub mis: Option<bool>,
 }
 
 #[derive(Deserialize, Debug)]
@@ -140,6 +141,9 @@ impl RenderSection {
                 return Err(field("max_depth", format!("{d} must be ≥ 1")));
             }
             s.max_depth = Some(d as u32);
+        }
+        if let Some(mis) = self.mis {
+            s.mis = mis;
         }
         Ok(s)
     }

@@ -15,21 +15,95 @@ pub struct CameraSpec {
     pub vfov: f32,
 }
 
-/// What an MTL material says, as far as tessera models it.
+/// How a material reflects (what its MTL statements ask for; `scenes/README.md`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SurfaceModel {
+    /// Lambertian: `Kd / π`.
+    Diffuse,
+    /// `Kd / π` plus `Ks` times a GGX microfacet lobe of roughness `alpha` (from `Ns`).
+    Glossy { alpha: f32 },
+    /// `Kd / π` plus a perfect mirror of colour `Ks`.
+    Mirror,
+    /// A smooth dielectric of index of refraction `eta` (`Ni`) inside the front face: Fresnel
+    /// reflection and refraction, the transmitted light filtered by `Tf` at each crossing.
+    Dielectric { eta: f32 },
+}
+
+/// A texture map a material refers to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TextureRef {
+    /// Its path in the bundle.
+    pub file: String,
+    /// The MTL line that names it.
+    pub line: usize,
+    /// Colour (sRGB-encoded, decoded to linear) or data (`map_d`: read as it is).
+    pub srgb: bool,
+    /// `-s` and `-o`: the texture is looked up at `uv · scale + offset`.
+    pub scale: [f32; 2],
+    pub offset: [f32; 2],
+    /// `-clamp on`: coordinates are clamped to [0, 1] instead of wrapping.
+    pub clamp: bool,
+    /// Options given but not modelled.
+    pub ignored_options: Vec<String>,
+}
+
+/// A material as tessera renders it: its MTL statements interpreted.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MaterialDesc {
     pub name: String,
-    /// `Kd`: Lambertian reflectance, each channel in [0, 1].
+    pub model: SurfaceModel,
+    /// Diffuse reflectance; `map_kd`, where given, replaces it.
     pub kd: Vec3A,
+    pub map_kd: Option<TextureRef>,
+    /// Specular colour of the glossy lobe or the mirror; `map_ks`, where given, replaces it.
+    pub ks: Vec3A,
+    pub map_ks: Option<TextureRef>,
+    /// Transmission filter of a dielectric, at each crossing.
+    pub tf: Vec3A,
     /// `Ke`: emitted radiance (≥ 0), one-sided, on the side of the counter-clockwise normal.
     pub ke: Vec3A,
+    /// Opacity of a cut-out (`d`, or `1 − Tr`), multiplied by `map_d` where given: the chance
+    /// that a ray meeting the surface stops there.
+    pub opacity: f32,
+    pub map_d: Option<TextureRef>,
 }
 
 impl MaterialDesc {
+    /// A Lambertian material of reflectance `kd` (for faces with no material).
+    pub fn diffuse(name: &str, kd: Vec3A) -> MaterialDesc {
+        MaterialDesc {
+            name: name.to_string(),
+            model: SurfaceModel::Diffuse,
+            kd,
+            map_kd: None,
+            ks: Vec3A::ZERO,
+            map_ks: None,
+            tf: Vec3A::ONE,
+            ke: Vec3A::ZERO,
+            opacity: 1.0,
+            map_d: None,
+        }
+    }
+
     pub fn is_emissive(&self) -> bool {
         self.ke.max_element() > 0.0
     }
+
+    /// Whether some rays pass through it (a cut-out).
+    pub fn has_cutout(&self) -> bool {
+        self.opacity < 1.0 || self.map_d.is_some()
+    }
+
+    /// Every texture it refers to.
+    pub fn textures(&self) -> impl Iterator<Item = &TextureRef> {
+        [&self.map_kd, &self.map_ks, &self.map_d]
+            .into_iter()
+            .flatten()
+    }
 }
+
+/// An index meaning "none" in [`Mesh::uv_triangles`] and [`Mesh::normal_triangles`].
+pub const NO_INDEX: u32 = u32::MAX;
 
 /// Every mesh of the scene as one indexed triangle list. Degenerate (zero-area) triangles are
 /// already dropped.
@@ -41,9 +115,39 @@ pub struct Mesh {
     pub triangles: Vec<[u32; 3]>,
     /// Each triangle's index into [`SceneDescription::materials`].
     pub material_of: Vec<u32>,
+    /// Texture coordinates (`vt`).
+    pub uvs: Vec<[f32; 2]>,
+    /// Per triangle, its corners' indices into `uvs` ([`NO_INDEX`]: the face gave none). Empty
+    /// when no face of the scene has texture coordinates.
+    pub uv_triangles: Vec<[u32; 3]>,
+    /// Unit shading normals (`vn`).
+    pub normals: Vec<Vec3A>,
+    /// Per triangle, its corners' indices into `normals` ([`NO_INDEX`]: none). Empty when no
+    /// face of the scene has normals.
+    pub normal_triangles: Vec<[u32; 3]>,
 }
 
 impl Mesh {
+    /// The texture coordinates of triangle `t`'s corners, if its face gave them.
+    #[inline]
+    pub fn triangle_uvs(&self, t: usize) -> Option<[[f32; 2]; 3]> {
+        let idx = self.uv_triangles.get(t)?;
+        if idx[0] == NO_INDEX {
+            return None;
+        }
+        Some(idx.map(|i| self.uvs[i as usize]))
+    }
+
+    /// The shading normals of triangle `t`'s corners, if its face gave them.
+    #[inline]
+    pub fn triangle_normals(&self, t: usize) -> Option<[Vec3A; 3]> {
+        let idx = self.normal_triangles.get(t)?;
+        if idx[0] == NO_INDEX {
+            return None;
+        }
+        Some(idx.map(|i| self.normals[i as usize]))
+    }
+
     /// The three vertices of triangle `t`.
     #[inline]
     pub fn vertices(&self, t: usize) -> [Vec3A; 3] {

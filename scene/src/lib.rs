@@ -15,9 +15,15 @@ mod config;
 mod description;
 mod error;
 mod load;
+mod mtl;
+mod obj;
 
 pub use config::{MAX_FILM_SIDE, MAX_PIXELS, MAX_TRIANGLES};
-pub use description::{CameraSpec, MaterialDesc, Mesh, SceneDescription, is_degenerate};
+pub use description::{
+    CameraSpec, MaterialDesc, Mesh, NO_INDEX, SceneDescription, SurfaceModel, TextureRef,
+    is_degenerate,
+};
 pub use error::SceneError;
-pub use load::load;
+pub use load::{MAX_TEXTURE_SIDE, load};
+pub use mtl::{DEFAULT_KD, alpha_from_ns};
 pub use tessera_job::Bundle;

@@ -1,24 +1,22 @@
-//! From a bundle to a [`SceneDescription`]: the scene file's fields, the OBJ meshes (through
-//! `tobj`, polygons triangulated) and their MTL materials, each checked with an error that
-//! names the file and the line or field.
+//! From a bundle to a [`SceneDescription`]: the scene file's fields, the OBJ meshes
+//! (`obj.rs`), their MTL materials (`mtl.rs`) and the textures those name, each checked with an
+//! error that names the file and the line or field.
 
-use std::cell::RefCell;
-use std::io::Cursor;
-use std::path::Path;
+use std::collections::HashMap;
 
 use glam::Vec3A;
-
+use tessera_job::Bundle;
 use tessera_job::bundle::MAX_BUNDLE_BYTES;
 
-use crate::bundle::{join_relative, relative_path};
+use crate::bundle::{join_relative, mtllibs, relative_path};
 use crate::config::{self, MAX_PIXELS, MAX_TRIANGLES, SceneFile};
-use tessera_job::Bundle;
-
-use crate::description::{CameraSpec, MaterialDesc, Mesh, SceneDescription, is_degenerate};
+use crate::description::{CameraSpec, MaterialDesc, Mesh, SceneDescription, TextureRef};
 use crate::error::SceneError;
+use crate::mtl::{self, DEFAULT_KD};
+use crate::obj;
 
-/// Reflectance of faces with no material, or of a material with no `Kd`.
-pub const DEFAULT_KD: f32 = 0.5;
+/// The largest side of a texture, in texels.
+pub const MAX_TEXTURE_SIDE: u32 = 1 << 14;
 
 /// Parse and check a scene from its bundle; user errors name file and line or field.
 pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
@@ -45,11 +43,19 @@ pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
     let settings = scene_file.render.settings(file)?;
 
     let mut materials: Vec<MaterialDesc> = Vec::new();
+    let mut libraries = Libraries::default();
     let mut mesh = Mesh::default();
     for (i, m) in scene_file.mesh.iter().enumerate() {
         let field = format!("[[mesh]] #{} obj", i + 1);
         let obj = relative_path(file, &field, &m.obj)?;
-        load_obj(bundle, &obj, &mut materials, &mut mesh, &mut warnings)?;
+        load_obj(
+            bundle,
+            &obj,
+            &mut libraries,
+            &mut materials,
+            &mut mesh,
+            &mut warnings,
+        )?;
         if mesh.triangles.len() > MAX_TRIANGLES {
             return Err(SceneError::new(
                 &obj,
@@ -129,323 +135,131 @@ fn camera(file: &str, s: &SceneFile) -> Result<CameraSpec, SceneError> {
     })
 }
 
-/// Check what `tobj` would accept silently or reject without a line number: every vertex has
-/// three finite coordinates, every face at least three vertices defined before it.
-fn check_obj_text(file: &str, text: &str) -> Result<(), SceneError> {
-    let mut vertices: i64 = 0;
-    for (i, line) in text.lines().enumerate() {
-        let n = i + 1;
-        let mut words = line.split_whitespace();
-        match words.next() {
-            Some("v") => {
-                for axis in ["x", "y", "z"] {
-                    let w = words.next().ok_or_else(|| {
-                        SceneError::at(file, n, format!("vertex has no {axis} coordinate"))
-                    })?;
-                    let v: f32 = w.parse().map_err(|_| {
-                        SceneError::at(
-                            file,
-                            n,
-                            format!("vertex {axis} coordinate {w:?} is not a number"),
-                        )
-                    })?;
-                    if !v.is_finite() {
-                        return Err(SceneError::at(
-                            file,
-                            n,
-                            format!("vertex {axis} coordinate {w} is not finite"),
-                        ));
-                    }
-                }
-                vertices += 1;
-            }
-            Some("f") => {
-                let mut count = 0;
-                for w in words {
-                    count += 1;
-                    let index = w.split('/').next().unwrap_or("");
-                    let k: i64 = index.parse().map_err(|_| {
-                        SceneError::at(file, n, format!("face vertex {w:?} is not an index"))
-                    })?;
-                    if k == 0 || k > vertices || k < -vertices {
-                        return Err(SceneError::at(
-                            file,
-                            n,
-                            format!(
-                                "face refers to vertex {k}, but {vertices} vertices are defined before it"
-                            ),
-                        ));
-                    }
-                }
-                if count < 3 {
-                    return Err(SceneError::at(
-                        file,
-                        n,
-                        format!("a face needs at least 3 vertices, this one has {count}"),
-                    ));
-                }
-            }
-            _ => {}
-        }
+/// The materials of each MTL library read so far (a library shared by several OBJs is read
+/// once), and the default material once it is needed.
+#[derive(Default)]
+struct Libraries {
+    /// Bundle path → (material name, index) in file order.
+    read: HashMap<String, Vec<(String, u32)>>,
+    default: Option<u32>,
+}
+
+/// Check that a texture is in the bundle and is an image tessera reads (PNG or JPEG) of a
+/// size it accepts; the error names the MTL statement.
+fn check_texture(bundle: &Bundle, mtl_file: &str, t: &TextureRef) -> Result<(), SceneError> {
+    let at = |m: String| SceneError::at(mtl_file, t.line, m);
+    let bytes = bundle.file(&t.file).ok_or_else(|| {
+        at(format!(
+            "texture {} is missing from the scene bundle",
+            t.file
+        ))
+    })?;
+    let (w, h) = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| at(format!("texture {}: {e}", t.file)))?
+        .into_dimensions()
+        .map_err(|e| {
+            at(format!(
+                "texture {}: not a PNG or JPEG image tessera can read ({e})",
+                t.file
+            ))
+        })?;
+    if w == 0 || h == 0 || w > MAX_TEXTURE_SIDE || h > MAX_TEXTURE_SIDE {
+        return Err(at(format!(
+            "texture {}: {w}x{h} texels; each side must be in 1..={MAX_TEXTURE_SIDE}",
+            t.file
+        )));
     }
     Ok(())
 }
 
-/// Check what `tobj` would panic on or misread in an MTL text: each colour statement (`Ka`,
-/// `Kd`, `Ks`, `Ke`) needs three numbers (tobj 4.0.5 panics on fewer).
-fn check_mtl_text(file: &str, text: &str) -> Result<(), SceneError> {
-    for (i, line) in text.lines().enumerate() {
-        let mut words = line.split_whitespace();
-        if let Some("Ka" | "Kd" | "Ks" | "Ke") = words.next() {
-            let values: Vec<&str> = words.collect();
-            if values.len() < 3 || values[..3].iter().any(|v| v.parse::<f32>().is_err()) {
-                return Err(SceneError::at(
-                    file,
-                    i + 1,
-                    format!("`{}` needs three numbers (r g b)", line.trim()),
-                ));
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The 1-based line of statement `key` of material `material` in an MTL text, if present.
-fn mtl_line(text: &str, material: &str, key: &str) -> Option<usize> {
-    let mut current = None;
-    for (i, line) in text.lines().enumerate() {
-        let mut words = line.split_whitespace();
-        match words.next() {
-            Some("newmtl") => current = words.next(),
-            Some(k) if k == key && current == Some(material) => return Some(i + 1),
-            _ => {}
-        }
-    }
-    None
-}
-
-/// One warning per MTL statement that would change appearance but is not modelled.
-fn unmodelled_statements(file: &str, text: &str, warnings: &mut Vec<String>) {
-    let mut material = String::new();
-    for (i, line) in text.lines().enumerate() {
-        let statement = line.trim();
-        let mut words = statement.split_whitespace();
-        let Some(key) = words.next() else { continue };
-        let values: Vec<f32> = words.filter_map(|w| w.parse().ok()).collect();
-        let first = values.first().copied();
-        let any_nonzero = values.iter().any(|v| *v != 0.0);
-        let unmodelled = match key {
-            "newmtl" => {
-                material = statement["newmtl".len()..].trim().to_string();
-                false
-            }
-            "Ks" | "Ns" | "Tf" => any_nonzero,
-            "Ni" => first.is_some_and(|v| v != 1.0),
-            "d" => first.is_some_and(|v| v < 1.0),
-            "Tr" => first.is_some_and(|v| v > 0.0),
-            "illum" => first.is_some_and(|v| v >= 3.0),
-            "bump" | "disp" | "decal" | "refl" | "norm" | "Pr" | "Pm" | "Ps" | "Pc" | "Pcr"
-            | "aniso" | "anisor" => true,
-            k => k.starts_with("map_"),
+/// Read (once) the MTL library `rel` named by `obj`, adding its materials.
+fn read_library<'a>(
+    bundle: &Bundle,
+    obj: &str,
+    rel: &str,
+    libraries: &'a mut Libraries,
+    materials: &mut Vec<MaterialDesc>,
+    warnings: &mut Vec<String>,
+) -> Result<&'a [(String, u32)], SceneError> {
+    if !libraries.read.contains_key(rel) {
+        let text = text_of(bundle, rel, obj)?;
+        let resolve = |line: usize, name: &str| -> Result<String, SceneError> {
+            relative_path(rel, "texture", &join_relative(rel, name))
+                .map_err(|e| SceneError::at(rel, line, e.message))
         };
-        if unmodelled {
-            warnings.push(format!(
-                "{file}:{}: material '{material}': `{statement}` is not modelled (only Kd and Ke are); ignored",
-                i + 1
-            ));
+        let mut names = Vec::new();
+        for m in mtl::parse(rel, text, &resolve)? {
+            let desc = mtl::interpret(&m, rel, warnings)?;
+            for t in desc.textures() {
+                check_texture(bundle, rel, t)?;
+            }
+            names.push((desc.name.clone(), materials.len() as u32));
+            materials.push(desc);
         }
+        libraries.read.insert(rel.to_string(), names);
     }
+    Ok(&libraries.read[rel])
 }
 
 fn load_obj(
     bundle: &Bundle,
     obj: &str,
+    libraries: &mut Libraries,
     materials: &mut Vec<MaterialDesc>,
-    out: &mut Mesh,
+    mesh: &mut Mesh,
     warnings: &mut Vec<String>,
 ) -> Result<(), SceneError> {
     let text = text_of(bundle, obj, &bundle.scene_file)?;
-    check_obj_text(obj, text)?;
-
-    // tobj asks for each `mtllib` by the name written in the OBJ; resolve it in the bundle.
-    let mtl_files: RefCell<Vec<(String, String)>> = RefCell::new(Vec::new());
-    let mtl_error: RefCell<Option<SceneError>> = RefCell::new(None);
-    let options = tobj::LoadOptions {
-        triangulate: true,
-        single_index: false,
-        ignore_points: true,
-        ignore_lines: true,
-    };
-    // tobj is third-party code fed user input: a panic in it becomes an error, never a crash.
-    let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        tobj::load_obj_buf(&mut Cursor::new(text.as_bytes()), &options, |p: &Path| {
-            let name = join_relative(obj, &p.to_string_lossy());
-            let resolved = relative_path(obj, "mtllib", &name).and_then(|rel| {
-                let t = text_of(bundle, &rel, obj)?;
-                check_mtl_text(&rel, t)?;
-                Ok((rel, t.to_string()))
-            });
-            match resolved {
-                Ok((rel, t)) => {
-                    let result = tobj::load_mtl_buf(&mut Cursor::new(t.as_bytes()));
-                    if let Err(e) = &result {
-                        *mtl_error.borrow_mut() = Some(SceneError::new(
-                            &rel,
-                            format!("cannot parse the material library: {e}"),
-                        ));
-                    }
-                    mtl_files.borrow_mut().push((rel, t));
-                    result
-                }
-                Err(e) => {
-                    *mtl_error.borrow_mut() = Some(e);
-                    Err(tobj::LoadError::OpenFileFailed)
-                }
-            }
+    // This OBJ's materials: those of every library it names, later libraries first for a
+    // name given twice.
+    let mut by_name: HashMap<String, u32> = HashMap::new();
+    for lib in mtllibs(text.as_bytes()) {
+        let rel = relative_path(obj, "mtllib", &join_relative(obj, &lib))?;
+        for (name, id) in read_library(bundle, obj, &rel, libraries, materials, warnings)? {
+            by_name.insert(name.clone(), *id);
+        }
+    }
+    let mut default_material = || {
+        *libraries.default.get_or_insert_with(|| {
+            materials.push(MaterialDesc::diffuse("default", Vec3A::splat(DEFAULT_KD)));
+            materials.len() as u32 - 1
         })
-    }))
-    .map_err(|_| {
-        SceneError::new(
-            obj,
-            "the OBJ/MTL reader failed on this file (malformed input)",
-        )
-    })?;
-    let (models, obj_materials) =
-        loaded.map_err(|e| SceneError::new(obj, format!("cannot load the OBJ: {e}")))?;
-    if let Some(e) = mtl_error.into_inner() {
-        return Err(e);
-    }
-    let obj_materials = obj_materials
-        .map_err(|e| SceneError::new(obj, format!("cannot load its materials: {e}")))?;
-    let mtl_files = mtl_files.into_inner();
-    let locate = |material: &str, key: &str| -> SceneError {
-        for (file, t) in &mtl_files {
-            if let Some(line) = mtl_line(t, material, key) {
-                return SceneError::at(file, line, "");
-            }
-        }
-        SceneError::new(mtl_files.first().map(|f| f.0.as_str()).unwrap_or(obj), "")
     };
-    for (file, t) in &mtl_files {
-        unmodelled_statements(file, t, warnings);
-    }
-
-    // This OBJ's material i is materials[base + i]; faces with none get a default.
-    let base = materials.len() as u32;
-    for m in &obj_materials {
-        let kd = match m.diffuse {
-            Some(kd) => {
-                if kd
-                    .iter()
-                    .any(|c| !c.is_finite() || !(0.0..=1.0).contains(c))
-                {
-                    let mut e = locate(&m.name, "Kd");
-                    e.message = format!(
-                        "material '{}': Kd {kd:?} must be within [0, 1] in every channel",
-                        m.name
-                    );
-                    return Err(e);
-                }
-                Vec3A::from_array(kd)
-            }
-            None => {
-                warnings.push(format!(
-                    "{obj}: material '{}' has no Kd; using {DEFAULT_KD}",
-                    m.name
-                ));
-                Vec3A::splat(DEFAULT_KD)
-            }
-        };
-        let ke = match m.emissive {
-            Some(ke) => {
-                if ke.iter().any(|c| !c.is_finite() || *c < 0.0 || *c > 1e30) {
-                    let mut e = locate(&m.name, "Ke");
-                    e.message = format!("material '{}': Ke {ke:?} must be finite and ≥ 0", m.name);
-                    return Err(e);
-                }
-                Vec3A::from_array(ke)
-            }
-            None => Vec3A::ZERO,
-        };
-        materials.push(MaterialDesc {
-            name: m.name.clone(),
-            kd,
-            ke,
-        });
-    }
-    let mut default_material: Option<u32> = None;
-    let mut degenerate = 0usize;
-    for model in &models {
-        let mesh = &model.mesh;
-        let id = match mesh.material_id {
-            Some(i) if i < obj_materials.len() => base + i as u32,
-            _ => *default_material.get_or_insert_with(|| {
-                warnings.push(format!(
-                    "{obj}: faces with no material (object '{}'); using Kd {DEFAULT_KD}",
-                    model.name
-                ));
-                materials.push(MaterialDesc {
-                    name: "default".into(),
-                    kd: Vec3A::splat(DEFAULT_KD),
-                    ke: Vec3A::ZERO,
-                });
-                materials.len() as u32 - 1
-            }),
-        };
-        // This model's vertex i is out.positions[first + i].
-        let first = out.positions.len() as u32;
-        out.positions.extend(
-            mesh.positions
-                .chunks_exact(3)
-                .map(|p| Vec3A::new(p[0], p[1], p[2])),
-        );
-        for f in mesh.indices.chunks_exact(3) {
-            let t = [first + f[0], first + f[1], first + f[2]];
-            if is_degenerate(t.map(|i| out.positions[i as usize])) {
-                degenerate += 1;
-                continue;
-            }
-            out.triangles.push(t);
-            out.material_of.push(id);
-        }
-    }
-    if degenerate > 0 {
+    let counts = obj::read(
+        obj,
+        text,
+        &|name| by_name.get(name).copied(),
+        &mut default_material,
+        mesh,
+    )?;
+    if counts.without_material > 0 {
         warnings.push(format!(
-            "{obj}: dropped {degenerate} degenerate (zero-area) triangle(s)"
+            "{obj}: {} face(s) with no material; using Kd {DEFAULT_KD}",
+            counts.without_material
+        ));
+    }
+    for (name, line) in &counts.unknown_materials {
+        warnings.push(format!(
+            "{obj}:{line}: `usemtl {name}`: no such material in its libraries; using Kd {DEFAULT_KD}"
+        ));
+    }
+    if counts.degenerate > 0 {
+        warnings.push(format!(
+            "{obj}: dropped {} degenerate (zero-area) triangle(s)",
+            counts.degenerate
+        ));
+    }
+    if counts.partial_uvs + counts.partial_normals > 0 {
+        warnings.push(format!(
+            "{obj}: {} face(s) give texture coordinates and {} normals for only some corners; those faces use none",
+            counts.partial_uvs, counts.partial_normals
+        ));
+    }
+    for (key, count, line) in &counts.unsupported {
+        warnings.push(format!(
+            "{obj}:{line}: `{key}` is not modelled ({count} statement(s)); ignored"
         ));
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn obj_text_errors_name_the_line() {
-        let e = check_obj_text("a.obj", "v 0 0 0\nv 1 nan 0\n").unwrap_err();
-        assert_eq!((e.line, e.message.contains("not finite")), (Some(2), true));
-        let e = check_obj_text("a.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n").unwrap_err();
-        assert_eq!(e.line, Some(4));
-        let e = check_obj_text("a.obj", "v 0 0 0\nv 1 0 x\n").unwrap_err();
-        assert_eq!(e.line, Some(2));
-        assert!(check_obj_text("a.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/1 -2 3//4\n").is_ok());
-    }
-
-    #[test]
-    fn short_colour_statements_are_errors_not_panics() {
-        let e = check_mtl_text("m.mtl", "newmtl a\nKd 0\n").unwrap_err();
-        assert_eq!(e.line, Some(2));
-        assert!(check_mtl_text("m.mtl", "newmtl a\nKd 0 0 0\nKe 1 1 1 # ok\n").is_ok());
-    }
-
-    #[test]
-    fn unmodelled_mtl_statements_warn_once_each() {
-        let mut w = Vec::new();
-        let mtl = "newmtl a\nKd 0.5 0.5 0.5\nKs 0 0 0\nKs 0.2 0.2 0.2\nmap_Kd tex.png\nd 1\nd 0.5\nillum 2\nillum 5\n";
-        unmodelled_statements("m.mtl", mtl, &mut w);
-        assert_eq!(w.len(), 4, "{w:?}");
-        assert!(w[0].starts_with("m.mtl:4: material 'a': `Ks 0.2 0.2 0.2`"));
-        assert_eq!(mtl_line(mtl, "a", "Kd"), Some(2));
-    }
 }

@@ -8,6 +8,7 @@ pub mod direct;
 pub mod path;
 pub mod roulette;
 pub mod simple;
+pub mod surface;
 pub mod visibility;
 
 pub use path::{radiance, radiance_with};

@@ -1,15 +1,19 @@
 //! The path: emission on the camera ray's first hit; at every vertex `L_direct` and a
-//! continuation sampled from the BSDF that counts only reflected light, until Russian roulette
-//! ends it.
+//! continuation sampled from the BSDF, until Russian roulette ends it. With MIS on (the
+//! default), emission found by a BSDF-sampled ray counts too, under the power-heuristic weight
+//! against the emitter strategy that could have found it; after a Dirac bounce (a mirror, a
+//! refraction) it counts whole, as no emitter sample could. With MIS off (the seed's
+//! estimator), such emission counts only after a Dirac bounce.
 
 use glam::Vec3A;
 use tessera_job::{PathStats, RenderSettings};
 
-use super::direct::{SurfacePoint, estimate_direct};
+use super::direct::{estimate_direct, power_heuristic};
 use super::roulette::{RR_START_DEPTH, russian_roulette};
+use super::surface::SurfacePoint;
 use super::visibility::{BvhVisibility, Visibility};
 use crate::geometry::offset_ray_origin;
-use crate::light::LightSamplers;
+use crate::light::{LightSampler, LightSamplers};
 use crate::sampler::Sampler;
 use crate::scene::Scene;
 
@@ -21,7 +25,9 @@ struct VertexSamples {
     light: f32,
     /// The point on it (2D).
     point: (f32, f32),
-    /// The BSDF's continuation direction (2D).
+    /// Which lobe of the BSDF (1D).
+    lobe: f32,
+    /// The direction in it (2D).
     bsdf: (f32, f32),
     /// Russian roulette (1D).
     roulette: f32,
@@ -32,15 +38,30 @@ impl VertexSamples {
     fn draw(sampler: &mut Sampler) -> VertexSamples {
         let light = sampler.get_1d();
         let point = sampler.get_2d();
+        let lobe = sampler.get_1d();
         let bsdf = sampler.get_2d();
         let roulette = sampler.get_1d();
         VertexSamples {
             light,
             point,
+            lobe,
             bsdf,
             roulette,
         }
     }
+}
+
+/// What the vertex a continuation ray leaves from says about the emission it may find.
+#[derive(Clone, Copy, Debug)]
+struct Scattered {
+    /// The vertex and its normal (turned to the side of its `wo`): the light sampler's pmf
+    /// there is what the emitter strategy would have used.
+    p: Vec3A,
+    n: Vec3A,
+    /// The BSDF sample's density per steradian.
+    pdf: f32,
+    /// From a Dirac lobe.
+    delta: bool,
 }
 
 /// A path being traced: the radiance gathered so far, the throughput, the next ray.
@@ -56,6 +77,8 @@ struct PathState {
     origin: Vec3A,
     /// Unit direction of the next segment.
     dir: Vec3A,
+    /// `None` for the camera ray.
+    from: Option<Scattered>,
 }
 
 /// One sample of the radiance arriving at the camera along the ray (`origin`, unit `dir`).
@@ -80,6 +103,42 @@ pub fn radiance(
     )
 }
 
+/// The weight of emission `le` found at `hit` by the continuation from `from` (`None`: the
+/// camera ray): whole for the camera ray and after a Dirac bounce; with MIS the power heuristic
+/// against the emitter strategy; without MIS none (the emitter strategy counted it).
+#[inline]
+fn emission_weight(
+    scene: &Scene,
+    lights: &LightSamplers,
+    mis: bool,
+    from: Option<Scattered>,
+    prim: u32,
+    hit_point: Vec3A,
+    dir: Vec3A,
+) -> f32 {
+    let Some(from) = from else {
+        return 1.0;
+    };
+    if from.delta {
+        return 1.0;
+    }
+    if !mis {
+        return 0.0;
+    }
+    let Some(s) = scene.emitter_index(prim) else {
+        return 0.0;
+    };
+    let e = &scene.emitters[s];
+    let cos_theta_r = e.normal.dot(-dir);
+    if !(cos_theta_r > 0.0) {
+        return 0.0;
+    }
+    let pmf = lights.pmf(&scene.emitters, from.p, from.n, s);
+    let dist2 = (hit_point - from.p).length_squared();
+    let pdf_light = pmf / e.area * dist2 / cos_theta_r;
+    power_heuristic(from.pdf, pdf_light)
+}
+
 /// [`radiance`] with the shadow rays' test `visibility`.
 #[allow(clippy::too_many_arguments)]
 pub fn radiance_with(
@@ -93,53 +152,80 @@ pub fn radiance_with(
     stats: &mut PathStats,
 ) -> Vec3A {
     let max_depth = settings.max_depth.unwrap_or(u32::MAX);
+    let mis = settings.mis;
     let mut path = PathState {
         l: Vec3A::ZERO,
         beta: Vec3A::ONE,
         depth: 0,
         origin,
         dir,
+        from: None,
     };
     loop {
         let u = VertexSamples::draw(sampler);
 
         // Find the next vertex.
         stats.rays += 1;
-        let Some(hit) = scene.bvh.closest(path.origin, path.dir, f32::INFINITY) else {
+        let Some(hit) = scene.closest(path.origin, path.dir, f32::INFINITY) else {
             break;
         };
         path.depth += 1;
         stats.segments += 1;
         let wo = -path.dir;
+        let material = scene.material(hit.prim);
 
-        // Emission counts on the camera ray only; later vertices' emission is in L_direct.
-        if path.depth == 1 {
-            path.l += path.beta * scene.emitted(hit.prim, wo);
+        // Emission: whole on the camera ray and after a Dirac bounce; weighted by MIS after a
+        // BSDF sample.
+        if material.is_emissive() {
+            let le = scene.emitted(hit.prim, wo);
+            if le.max_element() > 0.0 {
+                let at = path.origin + path.dir * hit.t;
+                let w = emission_weight(scene, lights, mis, path.from, hit.prim, at, path.dir);
+                if w > 0.0 {
+                    path.l += path.beta * le * w;
+                }
+            }
         }
         if path.depth >= max_depth {
             break;
         }
-        let bsdf = &scene.material(hit.prim).bsdf;
+        let sp = SurfacePoint::at(scene, hit.prim, hit.b, wo);
+        let bsdf = material.bsdf(&scene.textures, sp.uv, sp.front);
         if bsdf.is_black() {
             break;
         }
-        let sp = SurfacePoint::at(scene, hit.prim, hit.b, wo);
         let wo_local = sp.frame.to_local(wo);
 
-        // Sample one emitter for direct lighting.
-        path.l += path.beta
-            * estimate_direct(
-                visibility, scene, lights, &sp, bsdf, wo_local, u.light, u.point, stats,
-            );
-        if path.depth + 1 >= max_depth {
+        // Sample one emitter for direct lighting (not at a purely Dirac BSDF: it cannot reflect
+        // an emitter sample).
+        if bsdf.has_smooth() {
+            path.l += path.beta
+                * estimate_direct(
+                    visibility, scene, lights, &sp, &bsdf, wo_local, mis, u.light, u.point, stats,
+                );
+        }
+        // Without MIS the next vertex counts only what it reflects, so a path of max_depth
+        // segments is complete; with MIS, or after a Dirac bounce, its emission counts too.
+        if path.depth + 1 > max_depth {
             break;
         }
 
         // Sample the BSDF for the continuation: β *= f_r |cosθ| / pdf.
-        let Some(bs) = bsdf.sample(wo_local, u.bsdf) else {
+        let Some(bs) = bsdf.sample(wo_local, u.lobe, u.bsdf) else {
             break;
         };
+        if path.depth + 1 == max_depth && !mis && !bs.delta {
+            // The last segment's emission would not count: nothing to trace.
+            break;
+        }
+        let wi = sp.frame.to_world(bs.wi).normalize();
+        if !sp.sides_agree(wi, bs.wi) {
+            break;
+        }
         path.beta *= bs.weight;
+        if !(path.beta.max_element() > 0.0) {
+            break;
+        }
 
         // Possibly terminate the path with Russian roulette.
         if path.depth >= RR_START_DEPTH {
@@ -148,8 +234,14 @@ pub fn radiance_with(
             };
             path.beta /= survive;
         }
-        path.dir = sp.frame.to_world(bs.wi).normalize();
-        path.origin = offset_ray_origin(sp.p, sp.p_error, sp.n, path.dir);
+        path.from = Some(Scattered {
+            p: sp.p,
+            n: sp.n,
+            pdf: bs.pdf,
+            delta: bs.delta,
+        });
+        path.dir = wi;
+        path.origin = offset_ray_origin(sp.p, sp.p_error, sp.n, wi);
     }
     path.l
 }
@@ -157,26 +249,26 @@ pub fn radiance_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::integrator::simple;
-    use crate::render::{render_tile, render_tile_with};
+    use crate::render::render_tile;
     use tessera_job::{LightSamplerKind, SamplerKind, Tile};
 
     fn cornell() -> Scene {
         Scene::load(&tessera_scene::bundle::embedded_default()).unwrap()
     }
 
-    /// Every light sampler, both samplers, bounded and unbounded paths.
+    /// Every light sampler, both samplers, bounded and unbounded paths, with and without MIS.
     fn variants() -> Vec<RenderSettings> {
         let mut out = Vec::new();
         for &light_sampler in LightSamplerKind::ALL {
             for &sampler in SamplerKind::ALL {
-                for max_depth in [None, Some(3)] {
+                for (max_depth, mis) in [(None, true), (Some(3), true), (None, false)] {
                     out.push(RenderSettings {
                         spp: 4,
                         seed: 11,
                         light_sampler,
                         sampler,
                         max_depth,
+                        mis,
                     });
                 }
             }
@@ -190,21 +282,6 @@ mod tests {
         width: 24,
         height: 20,
     };
-
-    #[test]
-    fn the_path_integrator_gives_the_reference_bits_on_lambertian_scenes() {
-        let scene = cornell();
-        assert!(simple::supports(&scene));
-        for s in variants() {
-            let lights = LightSamplers::new(s.light_sampler, &scene.emitters);
-            let (mut a, mut b) = (PathStats::default(), PathStats::default());
-            let path = render_tile(&scene, &lights, &s, &TILE, 0..4, &mut a);
-            let reference =
-                render_tile_with(&simple::radiance, &scene, &lights, &s, &TILE, 0..4, &mut b);
-            assert_eq!(path, reference, "{s:?}");
-            assert_eq!(a, b, "{s:?}: the same rays and segments");
-        }
-    }
 
     /// The bits the estimator renders for a small job, per [`tessera_job::ESTIMATOR_VERSION`].
     /// If this fails, the estimator's output changed: bump `ESTIMATOR_VERSION` (so journals and
@@ -225,7 +302,7 @@ mod tests {
             .collect();
         assert_eq!(
             (tessera_job::ESTIMATOR_VERSION, digest.as_str()),
-            (1, "22decdf10ac6cb9c"),
+            (2, "67458450c0955d19"),
             "the estimator's output changed: bump ESTIMATOR_VERSION and pin the new digest"
         );
     }

@@ -6,7 +6,7 @@
 use glam::{DVec3, Vec3A};
 use tessera_job::PathStats;
 
-use super::direct::SurfacePoint;
+use super::surface::SurfacePoint;
 use crate::geometry::offset_ray_origin;
 use crate::light::{Emitter, EmitterSample};
 use crate::scene::Scene;
@@ -50,10 +50,7 @@ impl Visibility for BvhVisibility {
         let d = to - from;
         let len = d.length();
         stats.rays += 1;
-        !(len > 0.0)
-            || scene
-                .bvh
-                .occluded(from, d / len, len * (1.0 - SHADOW_EPSILON))
+        !(len > 0.0) || scene.occluded(from, d / len, len * (1.0 - SHADOW_EPSILON))
     }
 }
 
@@ -91,17 +88,15 @@ impl Visibility for NormalOffsetVisibility {
         let from = sp.p + sp.n * mag.copysign(sp.n.dot(wi));
         let d = r.p - from;
         let len = d.length();
-        !(len > 0.0)
-            || scene
-                .bvh
-                .occluded(from, d / len, len * (1.0 - self.shadow_epsilon))
+        !(len > 0.0) || scene.occluded(from, d / len, len * (1.0 - self.shadow_epsilon))
     }
 }
 
 /// The reference: the exact points (the barycentric combinations, in f64, of the triangles'
 /// vertices) joined by a segment tested in f64 against every triangle but the two it joins.
 /// A triangle counts as a blocker if the segment crosses it strictly inside `(ε, 1 − ε)` of its
-/// length with `ε` = 1e-9, closed edges included. Candidates are culled by a bounding-box tree
+/// length with `ε` = 1e-9, closed edges included; cut-outs are not passed through (it is a
+/// reference for opaque geometry). Candidates are culled by a bounding-box tree
 /// of its own (in f64, boxes padded, so culling never drops a blocker; a test compares it with
 /// the brute force over every triangle); nothing of the renderer's BVH or triangle test is used.
 pub struct ExactVisibility {

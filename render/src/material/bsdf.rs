@@ -78,8 +78,11 @@ pub struct BsdfSample {
     pub wi: Vec3A,
     /// `f_r(wo, wi) |cosθ_i| / pdf`, computed where it simplifies (the Lambertian's is `Kd`).
     pub weight: Vec3A,
-    /// Density per steradian of `wi`.
+    /// Density per steradian of `wi`; for a Dirac lobe (`delta`), the probability of having
+    /// chosen it.
     pub pdf: f32,
+    /// From a Dirac lobe (a mirror, a refraction): no other strategy can sample it.
+    pub delta: bool,
 }
 
 #[cfg(test)]

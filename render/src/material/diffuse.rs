@@ -28,12 +28,13 @@ impl Diffuse {
 
     /// A cosine-distributed direction: pdf `cosθ / π` per steradian, weight `Kd`.
     #[inline]
-    pub fn sample(&self, _wo: Vec3A, u: (f32, f32)) -> Option<BsdfSample> {
+    pub fn sample(&self, _wo: Vec3A, _uc: f32, u: (f32, f32)) -> Option<BsdfSample> {
         let wi = cosine_hemisphere(u);
         Some(BsdfSample {
             wi,
             weight: self.kd,
             pdf: wi.z * std::f32::consts::FRAC_1_PI,
+            delta: false,
         })
     }
 
@@ -103,7 +104,7 @@ mod tests {
         };
         let wo = Vec3A::new(0.3, -0.2, 0.9).normalize();
         for u in grid(32) {
-            let s = d.sample(wo, u).unwrap();
+            let s = d.sample(wo, 0.5, u).unwrap();
             assert!((s.pdf - d.pdf(wo, s.wi)).abs() <= 1e-6);
             let f = d.f(wo, s.wi).value();
             let weight = f * s.wi.z / s.pdf;

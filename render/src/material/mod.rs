@@ -1,53 +1,79 @@
-//! Materials: what a surface does to light. A [`Material`] is a [`Bsdf`] (the reflectance
-//! `f_r`) and an emitted radiance. Every BSDF answers three questions in a local shading
-//! frame (z along the shading normal, on the side of `wo`, see [`Frame`]):
-//! - [`Bsdf::f`]: `f_r(wo, wi)`;
-//! - [`Bsdf::sample`]: a direction `wi` with its density per steradian and the continuation
-//!   weight `f_r |cosθ| / pdf`;
+//! Materials: what a surface does to light. A [`Material`] gives, at a surface point, a
+//! [`Bsdf`] (the reflectance `f_r`, its textures looked up there), an emitted radiance and an
+//! opacity. Every BSDF answers three questions in a local shading frame (z along the shading
+//! normal, turned to the side of `wo`, so `wo.z ≥ 0`; see [`Frame`]):
+//! - [`Bsdf::f`]: `f_r(wo, wi)` (its Dirac lobes excepted);
+//! - [`Bsdf::sample`]: a direction `wi` with its density per steradian (or, for a Dirac lobe,
+//!   its probability) and the continuation weight `f_r |cosθ| / pdf`;
 //! - [`Bsdf::pdf`]: the density per steradian with which `sample` returns `wi`.
 //!
-//! A model lives in a module of its own (`diffuse.rs`: the Lambertian); [`Bsdf`] is the one
-//! place that dispatches among them.
+//! A model lives in a module of its own (`diffuse.rs`, `glossy.rs`, `mirror.rs`,
+//! `dielectric.rs`); [`Bsdf`] is the one place that dispatches among them.
 
 mod bsdf;
+mod dielectric;
 mod diffuse;
+mod glossy;
+pub mod microfacet;
+mod mirror;
 
 use glam::Vec3A;
-use tessera_scene::MaterialDesc;
+use tessera_scene::{MaterialDesc, SurfaceModel};
 
 pub use bsdf::{BsdfSample, BsdfValue, Frame, orthonormal_basis};
+pub use dielectric::{Dielectric, fresnel};
 pub use diffuse::{Diffuse, cosine_hemisphere};
+pub use glossy::Glossy;
+pub use mirror::Mirror;
 
-/// The reflectance models tessera renders.
+use crate::texture::Texture;
+
+/// The reflectance models tessera renders, at one surface point.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Bsdf {
     /// Lambertian reflection, `f_r = Kd / π` (two-sided).
     Diffuse(Diffuse),
+    /// Lambertian plus a GGX lobe.
+    Glossy(Glossy),
+    /// Lambertian plus a perfect mirror.
+    Mirror(Mirror),
+    /// A smooth dielectric interface.
+    Dielectric(Dielectric),
 }
 
 impl Bsdf {
-    /// `f_r(wo, wi)` for local directions (`wo.z ≥ 0`).
+    /// `f_r(wo, wi)` for local directions (`wo.z ≥ 0`), Dirac lobes excepted.
     #[inline]
     pub fn f(&self, wo: Vec3A, wi: Vec3A) -> BsdfValue {
         match self {
             Bsdf::Diffuse(d) => d.f(wo, wi),
+            Bsdf::Glossy(g) => g.f(wo, wi),
+            Bsdf::Mirror(m) => m.f(wo, wi),
+            Bsdf::Dielectric(_) => BsdfValue::ZERO,
         }
     }
 
-    /// A direction `wi` for local `wo` from `u` in [0, 1)², or `None` if the BSDF reflects
-    /// nothing toward any direction it would sample.
+    /// A direction `wi` for local `wo` from `uc` in [0, 1) (which lobe) and `u` in [0, 1)²
+    /// (where in it), or `None` if the sample is lost (its weight would be zero).
     #[inline]
-    pub fn sample(&self, wo: Vec3A, u: (f32, f32)) -> Option<BsdfSample> {
+    pub fn sample(&self, wo: Vec3A, uc: f32, u: (f32, f32)) -> Option<BsdfSample> {
         match self {
-            Bsdf::Diffuse(d) => d.sample(wo, u),
+            Bsdf::Diffuse(d) => d.sample(wo, uc, u),
+            Bsdf::Glossy(g) => g.sample(wo, uc, u),
+            Bsdf::Mirror(m) => m.sample(wo, uc, u),
+            Bsdf::Dielectric(d) => d.sample(wo, uc, u),
         }
     }
 
-    /// The density per steradian with which [`sample`](Self::sample) returns `wi` for `wo`.
+    /// The density per steradian with which [`sample`](Self::sample) returns `wi` for `wo`
+    /// through its non-Dirac lobes.
     #[inline]
     pub fn pdf(&self, wo: Vec3A, wi: Vec3A) -> f32 {
         match self {
             Bsdf::Diffuse(d) => d.pdf(wo, wi),
+            Bsdf::Glossy(g) => g.pdf(wo, wi),
+            Bsdf::Mirror(m) => m.pdf(wo, wi),
+            Bsdf::Dielectric(_) => 0.0,
         }
     }
 
@@ -56,27 +82,99 @@ impl Bsdf {
     pub fn is_black(&self) -> bool {
         match self {
             Bsdf::Diffuse(d) => d.kd.max_element() <= 0.0,
+            Bsdf::Glossy(g) => g.kd.max_element() <= 0.0 && g.ks.max_element() <= 0.0,
+            Bsdf::Mirror(m) => m.kd.max_element() <= 0.0 && m.ks.max_element() <= 0.0,
+            Bsdf::Dielectric(_) => false,
+        }
+    }
+
+    /// Whether it has a part that is not Dirac, which sampling an emitter can find.
+    #[inline]
+    pub fn has_smooth(&self) -> bool {
+        match self {
+            Bsdf::Diffuse(_) | Bsdf::Glossy(_) => true,
+            Bsdf::Mirror(m) => m.has_smooth(),
+            Bsdf::Dielectric(_) => false,
         }
     }
 }
 
-/// A surface's material: how it reflects, and what it emits.
+/// A colour parameter: a constant, or a texture's colour at the point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Param {
+    Constant(Vec3A),
+    /// An index into the scene's textures.
+    Texture(u32),
+}
+
+impl Param {
+    #[inline]
+    fn at(self, textures: &[Texture], uv: Option<[f32; 2]>) -> Vec3A {
+        match (self, uv) {
+            (Param::Constant(c), _) => c,
+            (Param::Texture(t), Some(uv)) => textures[t as usize].rgb(uv),
+            // A face with no texture coordinates sees the texture's corner.
+            (Param::Texture(t), None) => textures[t as usize].rgb([0.0, 0.0]),
+        }
+    }
+}
+
+/// How a material reflects, with its parameters (constants or textures).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Surface {
+    Diffuse { kd: Param },
+    Glossy { kd: Param, ks: Param, alpha: f32 },
+    Mirror { kd: Param, ks: Param },
+    Dielectric { eta: f32, tf: Vec3A },
+}
+
+/// A surface's material: how it reflects, what it emits, how opaque it is.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
     pub name: String,
-    pub bsdf: Bsdf,
+    pub surface: Surface,
     /// Emitted radiance `Le`, uniform and one-sided (the side of the counter-clockwise
     /// geometric normal).
     pub emission: Vec3A,
+    /// The chance that a ray meeting it stops there, and the texture that multiplies it
+    /// (`None` for an opaque material).
+    pub cutout: Option<(f32, Option<u32>)>,
 }
 
 impl Material {
-    /// The material an MTL description asks for.
-    pub fn from_desc(d: &MaterialDesc) -> Material {
+    /// The material a description asks for; `texture` turns a texture reference into an
+    /// index into the scene's textures.
+    pub fn from_desc(
+        d: &MaterialDesc,
+        texture: &mut dyn FnMut(&tessera_scene::TextureRef) -> u32,
+    ) -> Material {
+        let mut param = |c: Vec3A, map: &Option<tessera_scene::TextureRef>| match map {
+            Some(t) => Param::Texture(texture(t)),
+            None => Param::Constant(c),
+        };
+        let surface = match d.model {
+            SurfaceModel::Diffuse => Surface::Diffuse {
+                kd: param(d.kd, &d.map_kd),
+            },
+            SurfaceModel::Glossy { alpha } => Surface::Glossy {
+                kd: param(d.kd, &d.map_kd),
+                ks: param(d.ks, &d.map_ks),
+                alpha,
+            },
+            SurfaceModel::Mirror => Surface::Mirror {
+                kd: param(d.kd, &d.map_kd),
+                ks: param(d.ks, &d.map_ks),
+            },
+            SurfaceModel::Dielectric { eta } => Surface::Dielectric { eta, tf: d.tf },
+        };
+        let cutout = d
+            .has_cutout()
+            .then(|| (d.opacity, d.map_d.as_ref().map(&mut *texture)));
         Material {
             name: d.name.clone(),
-            bsdf: Bsdf::Diffuse(Diffuse { kd: d.kd }),
+            surface,
             emission: d.ke,
+            cutout,
         }
     }
 
@@ -84,10 +182,61 @@ impl Material {
         self.emission.max_element() > 0.0
     }
 
-    /// `Kd` if the material is Lambertian (the reference integrator renders only these).
-    pub fn lambertian_kd(&self) -> Option<Vec3A> {
-        match &self.bsdf {
-            Bsdf::Diffuse(d) => Some(d.kd),
+    /// The BSDF at a point with texture coordinates `uv`, seen from the `front` side (that of
+    /// the counter-clockwise normal) or from the back.
+    #[inline]
+    pub fn bsdf(&self, textures: &[Texture], uv: Option<[f32; 2]>, front: bool) -> Bsdf {
+        match &self.surface {
+            Surface::Diffuse { kd } => Bsdf::Diffuse(Diffuse {
+                kd: kd.at(textures, uv),
+            }),
+            Surface::Glossy { kd, ks, alpha } => {
+                let (kd, ks) = conserve(kd.at(textures, uv), ks.at(textures, uv));
+                Bsdf::Glossy(Glossy::new(kd, ks, *alpha))
+            }
+            Surface::Mirror { kd, ks } => {
+                let (kd, ks) = conserve(kd.at(textures, uv), ks.at(textures, uv));
+                Bsdf::Mirror(Mirror::new(kd, ks))
+            }
+            Surface::Dielectric { eta, tf } => Bsdf::Dielectric(Dielectric {
+                eta: if front { *eta } else { 1.0 / *eta },
+                tf: *tf,
+            }),
         }
+    }
+
+    /// Its opacity at `uv` (1 for an opaque material).
+    #[inline]
+    pub fn opacity(&self, textures: &[Texture], uv: Option<[f32; 2]>) -> f32 {
+        match self.cutout {
+            None => 1.0,
+            Some((o, None)) => o,
+            Some((o, Some(t))) => o * textures[t as usize].opacity(uv.unwrap_or([0.0, 0.0])),
+        }
+    }
+
+    /// `Kd` if the material is Lambertian and untextured (the reference integrator renders
+    /// only these).
+    pub fn lambertian_kd(&self) -> Option<Vec3A> {
+        match (&self.surface, &self.cutout) {
+            (
+                Surface::Diffuse {
+                    kd: Param::Constant(kd),
+                },
+                None,
+            ) => Some(*kd),
+            _ => None,
+        }
+    }
+}
+
+/// `Kd + Ks` at most 1 in every channel (a texture may break it where a constant cannot).
+#[inline]
+fn conserve(kd: Vec3A, ks: Vec3A) -> (Vec3A, Vec3A) {
+    let total = (kd + ks).max_element();
+    if total > 1.0 {
+        (kd / total, ks / total)
+    } else {
+        (kd, ks)
     }
 }
