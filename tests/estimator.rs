@@ -292,3 +292,34 @@ fn cornell_box_matches_the_mitsuba_reference() {
         worst.0
     );
 }
+
+/// The production estimator, with MIS and without, agrees with the plain reference estimator
+/// (the seed's, `integrator::simple`) on Lambertian scenes: per pixel and over the image.
+#[test]
+fn mis_on_and_off_agree_with_the_reference_estimator() {
+    use tessera_render::integrator::simple;
+    use tessera_render::render::render_film_with;
+    let (dir_a, dir_b) = (TempDir::new("ref-cornell"), TempDir::new("ref-three"));
+    for scene in [
+        load(&cornell(&dir_a, 24, 24)),
+        load(&three_lights(&dir_b, 32, 24)),
+    ] {
+        assert!(simple::supports(&scene));
+        let s = settings(256, SamplerKind::Independent, LightSamplerKind::Power);
+        let (reference, _) = render_film_with(&simple::radiance, &scene, &s, 0..s.spp, 16, &|_| {});
+        for mis in [true, false] {
+            let film = render(&scene, &RenderSettings { mis, seed: 2, ..s });
+            let z = max_abs_z(&film, &reference);
+            assert!(z < PIXEL_Z, "{} mis {mis}: max |z| = {z}", scene.name);
+            let ((ma, sa), (mb, sb)) = (image_mean(&film), image_mean(&reference));
+            for c in 0..3 {
+                let z = (ma[c] - mb[c]) / (sa[c] * sa[c] + sb[c] * sb[c]).sqrt();
+                assert!(
+                    z.abs() < MEAN_Z,
+                    "{} mis {mis} channel {c}: z = {z}",
+                    scene.name
+                );
+            }
+        }
+    }
+}

@@ -240,3 +240,135 @@ fn conserve(kd: Vec3A, ks: Vec3A) -> (Vec3A, Vec3A) {
         (kd, ks)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Directions on a midpoint grid of the sphere, with the solid angle each stands for.
+    fn sphere_grid(n: usize) -> Vec<(Vec3A, f64)> {
+        let mut out = Vec::new();
+        for i in 0..n {
+            for j in 0..2 * n {
+                let z = -1.0 + 2.0 * (i as f64 + 0.5) / n as f64;
+                let phi = (j as f64 + 0.5) / (2 * n) as f64 * std::f64::consts::TAU;
+                let s = (1.0 - z * z).sqrt();
+                let w = Vec3A::new((s * phi.cos()) as f32, (s * phi.sin()) as f32, z as f32);
+                out.push((w, 2.0 / n as f64 * std::f64::consts::TAU / (2 * n) as f64));
+            }
+        }
+        out
+    }
+
+    fn bsdfs() -> Vec<(&'static str, Bsdf)> {
+        vec![
+            (
+                "diffuse",
+                Bsdf::Diffuse(Diffuse {
+                    kd: Vec3A::new(0.7, 0.5, 0.2),
+                }),
+            ),
+            (
+                "glossy",
+                Bsdf::Glossy(Glossy::new(
+                    Vec3A::splat(0.3),
+                    Vec3A::new(0.5, 0.6, 0.7),
+                    0.3,
+                )),
+            ),
+            (
+                "mirror + diffuse",
+                Bsdf::Mirror(Mirror::new(Vec3A::splat(0.4), Vec3A::splat(0.5))),
+            ),
+        ]
+    }
+
+    #[test]
+    fn every_bsdf_is_reciprocal_and_its_samples_carry_f_cos_over_pdf() {
+        let wo = Vec3A::new(0.4, -0.3, 0.8).normalize();
+        for (name, b) in bsdfs() {
+            // Both on the side of the shading normal, as the convention `wo.z ≥ 0` asks.
+            for (wi, _) in sphere_grid(40).into_iter().filter(|(w, _)| w.z > 0.0) {
+                let (a, r) = (b.f(wo, wi).value(), b.f(wi, wo).value());
+                assert!(
+                    (a - r).abs().max_element() <= 1e-5 * a.max_element().max(1.0),
+                    "{name}: {a} vs {r}"
+                );
+            }
+            let m = 64;
+            for k in 0..m * m {
+                let u = (
+                    ((k / m) as f32 + 0.5) / m as f32,
+                    ((k % m) as f32 + 0.5) / m as f32,
+                );
+                let uc = ((k as f32 * 0.618_034).fract()).min(0.999_999);
+                let Some(s) = b.sample(wo, uc, u) else {
+                    continue;
+                };
+                if s.delta {
+                    continue;
+                }
+                let expect = b.f(wo, s.wi).value() * s.wi.z.abs() / s.pdf;
+                assert!(
+                    (s.pdf - b.pdf(wo, s.wi)).abs() <= 1e-4 * s.pdf,
+                    "{name}: pdf"
+                );
+                assert!(
+                    (s.weight - expect).abs().max_element()
+                        <= 1e-3 * expect.max_element().max(1e-3),
+                    "{name}: weight {} vs {expect}",
+                    s.weight
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_pdf_integrates_to_the_share_of_smooth_samples() {
+        let wo = Vec3A::new(-0.2, 0.5, 0.7).normalize();
+        for (name, b) in bsdfs() {
+            let integral: f64 = sphere_grid(300)
+                .into_iter()
+                .map(|(wi, dw)| b.pdf(wo, wi) as f64 * dw)
+                .sum();
+            // The share of samples from non-Dirac lobes that stay above the surface.
+            let m = 400;
+            let kept = (0..m * m)
+                .filter(|k| {
+                    let u = (
+                        ((k / m) as f32 + 0.5) / m as f32,
+                        ((k % m) as f32 + 0.5) / m as f32,
+                    );
+                    let uc = ((*k as f32 * 0.618_034).fract()).min(0.999_999);
+                    b.sample(wo, uc, u).is_some_and(|s| !s.delta)
+                })
+                .count() as f64
+                / (m * m) as f64;
+            assert!(
+                (integral - kept).abs() < 5e-3,
+                "{name}: ∫pdf {integral} vs {kept}"
+            );
+        }
+    }
+
+    #[test]
+    fn glass_samples_reflect_with_the_fresnel_probability() {
+        let glass = Bsdf::Dielectric(Dielectric {
+            eta: 1.5,
+            tf: Vec3A::ONE,
+        });
+        let wo = Vec3A::new(0.8, 0.0, 0.6);
+        let f = fresnel(0.6, 1.5);
+        let n = 10_000;
+        let reflected = (0..n)
+            .filter(|k| {
+                let s = glass
+                    .sample(wo, (*k as f32 + 0.5) / n as f32, (0.5, 0.5))
+                    .unwrap();
+                s.wi.z > 0.0
+            })
+            .count();
+        assert!((reflected as f32 / n as f32 - f).abs() < 1e-3);
+        assert!(!glass.has_smooth() && glass.f(wo, wo).is_black());
+    }
+}
