@@ -5,14 +5,18 @@ reference (beside Mitsuba 3: tests/data/mitsuba/tessera2mitsuba.py).
     pip install bpy
     python3 tests/data/cycles/tessera2cycles.py SCENE.toml OUT.exr --spp 4096 [--passes 8] [--direct-only] [--seed S]
 
-What is translated: the pinhole look-at camera (vertical field of view, sensor fit vertical), a
-box pixel filter of width 1, every MTL material's `Kd` as a Diffuse BSDF (Lambertian, two-sided
-in Cycles), its `Ke` as an Emission shader of strength 1 (radiance `Ke`), flat shading (tessera
-shades with the geometric normal), a black world. No denoising, adaptive sampling, clamping,
-light threshold or glossy filter: every shortcut that biases is off. `--direct-only` is Cycles'
-max bounces 0 (camera ray, and light from emitters at the first hit): tessera's `--max-depth 2`.
-Cycles' emitters shine from both sides; tessera's from the front only, so scenes compared this
-way must not let an emitter's back face light anything.
+What is translated (tests/data/tessera_scene.py reads the scene by tessera's rules): the pinhole
+look-at camera (vertical field of view, sensor fit vertical), a box pixel filter of width 1,
+diffuse materials — `Kd` or `map_Kd` (an sRGB image decoded to linear texels, then linear
+interpolation, repeat) as a Diffuse BSDF (Lambertian, two-sided in Cycles) — mirrors (`Ks`, a
+Glossy BSDF of roughness 0), glass (`Ni`, `Tf`'s hue: a Glass BSDF of roughness 0), `Ke` as an
+Emission shader of strength 1 on front faces only (radiance `Ke`, as tessera's), a cut-out's
+opacity (`d` times `map_d`'s alpha) as a mix with a Transparent BSDF, which Cycles' shadow rays
+pass through too — flat shading, a black world. Other models are refused. No denoising,
+adaptive sampling, clamping, light threshold or glossy filter, and no bounce limits (diffuse,
+glossy, transmission 1,024, transparent 256): every shortcut that biases is off.
+`--direct-only` is Cycles' max bounces 0 (camera ray, and light from emitters at the first
+hit): tessera's `--max-depth 2`.
 
 Renders `--passes` passes with seeds seed, seed + 1, … and writes their mean to OUT.exr and the
 variance of that mean to OUT.var.exr (RGB, linear).
@@ -21,48 +25,9 @@ import argparse
 import math
 import os
 import sys
-import tomllib
 
-
-def parse_mtl(path):
-    materials, current = {}, None
-    for line in open(path):
-        w = line.split()
-        if not w or w[0].startswith("#"):
-            continue
-        if w[0] == "newmtl":
-            current = " ".join(w[1:])
-            materials[current] = {}
-        elif current is not None:
-            materials[current][w[0]] = w[1:]
-    return materials
-
-
-def parse_obj(path):
-    verts, faces, mtllibs, current = [], {}, [], None
-    for line in open(path):
-        w = line.split()
-        if not w:
-            continue
-        if w[0] == "v":
-            verts.append(tuple(float(x) for x in w[1:4]))
-        elif w[0] == "mtllib":
-            mtllibs += w[1:]
-        elif w[0] == "usemtl":
-            current = " ".join(w[1:])
-        elif w[0] == "f":
-            idx = []
-            for item in w[1:]:
-                i = int(item.split("/")[0])
-                idx.append(i - 1 if i > 0 else len(verts) + i)
-            for k in range(1, len(idx) - 1):
-                faces.setdefault(current, []).append((idx[0], idx[k], idx[k + 1]))
-    return verts, faces, mtllibs
-
-
-def floats(values, n=3):
-    v = [float(x) for x in values[:n]]
-    return v if len(v) == n else v * n
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+import tessera_scene  # noqa: E402
 
 
 def build(scene_path, spp, direct_only):
@@ -70,8 +35,7 @@ def build(scene_path, spp, direct_only):
     from mathutils import Matrix, Vector
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    root = os.path.dirname(os.path.abspath(scene_path))
-    desc = tomllib.load(open(scene_path, "rb"))
+    desc, shapes = tessera_scene.load(scene_path)
     scene = bpy.context.scene
     scene.render.engine = "CYCLES"
     c = scene.cycles
@@ -90,8 +54,11 @@ def build(scene_path, spp, direct_only):
     else:
         c.max_bounces = 1024
         c.diffuse_bounces = 1024
+        c.glossy_bounces = 1024
+        c.transmission_bounces = 1024
     c.caustics_reflective = True
     c.caustics_refractive = True
+    c.transparent_max_bounces = 256
     scene.render.resolution_x = desc["film"]["width"]
     scene.render.resolution_y = desc["film"]["height"]
     scene.render.resolution_percentage = 100
@@ -127,46 +94,112 @@ def build(scene_path, spp, direct_only):
     cam_obj.matrix_world = m
     scene.camera = cam_obj
 
-    n = 0
-    for mesh_desc in desc.get("mesh", []):
-        obj_path = os.path.join(root, mesh_desc["obj"])
-        verts, faces, mtllibs = parse_obj(obj_path)
-        materials = {}
-        for lib in mtllibs:
-            materials.update(parse_mtl(os.path.join(os.path.dirname(obj_path), lib)))
-        for name, tris in faces.items():
-            m_desc = materials.get(name, {})
-            used = sorted({i for t in tris for i in t})
-            remap = {v: k for k, v in enumerate(used)}
-            mesh = bpy.data.meshes.new(f"mesh{n}")
-            mesh.from_pydata([verts[v] for v in used], [], [tuple(remap[i] for i in t) for t in tris])
-            mesh.update()
-            for poly in mesh.polygons:
-                poly.use_smooth = False
-            mat = bpy.data.materials.new(f"mat{n}")
-            mat.use_nodes = True
-            nodes, links = mat.node_tree.nodes, mat.node_tree.links
-            nodes.clear()
-            out = nodes.new("ShaderNodeOutputMaterial")
-            kd = floats(m_desc["Kd"]) if "Kd" in m_desc else [0.5, 0.5, 0.5]
-            ke = floats(m_desc["Ke"]) if "Ke" in m_desc else [0.0, 0.0, 0.0]
-            diffuse = nodes.new("ShaderNodeBsdfDiffuse")
-            diffuse.inputs["Color"].default_value = (*kd, 1.0)
-            diffuse.inputs["Roughness"].default_value = 0.0
+    for n, (m_desc, name, v, vt, vn, tris) in enumerate(shapes):
+        if m_desc["model"] not in ("diffuse", "mirror", "dielectric"):
+            raise SystemExit(f"material {name}: a {m_desc['model']} material is not translated")
+        used = sorted({c[0] for t in tris for c in t})
+        remap = {i: k for k, i in enumerate(used)}
+        mesh = bpy.data.meshes.new(f"mesh{n}")
+        mesh.from_pydata([v[i] for i in used], [], [tuple(remap[c[0]] for c in t) for t in tris])
+        mesh.update()
+        for poly in mesh.polygons:
+            poly.use_smooth = False
+        if all(c[1] is not None for t in tris for c in t) and tris:
+            layer = mesh.uv_layers.new(name="uv")
+            for poly, t in zip(mesh.polygons, tris):
+                for loop, c in zip(poly.loop_indices, t):
+                    layer.data[loop].uv = vt[c[1]]
+        mat = bpy.data.materials.new(f"mat{n}")
+        mat.use_nodes = True
+        nodes, links = mat.node_tree.nodes, mat.node_tree.links
+        nodes.clear()
+        out = nodes.new("ShaderNodeOutputMaterial")
+        diffuse = nodes.new("ShaderNodeBsdfDiffuse")
+        diffuse.inputs["Roughness"].default_value = 0.0
+
+        def image(map_, colour):
+            path, scale, offset = map_
+            if scale != [1.0, 1.0] or offset != [0.0, 0.0]:
+                raise SystemExit(f"{path}: a scaled or offset texture is not translated")
+            node = nodes.new("ShaderNodeTexImage")
+            loaded = bpy.data.images.load(os.path.abspath(path))
+            if colour:
+                # Cycles filters an 8-bit sRGB image before decoding it; tessera (like Mitsuba
+                # and pbrt) decodes each texel first. Give Cycles the decoded texels as a float
+                # image so both filter linear values.
+                import numpy as np
+
+                w, h = loaded.size
+                px = np.array(loaded.pixels[:], dtype=np.float64).reshape(-1, 4)
+                rgb = px[:, :3]
+                px[:, :3] = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+                linear = bpy.data.images.new(os.path.basename(path), width=w, height=h, alpha=True, float_buffer=True)
+                linear.colorspace_settings.name = "Non-Color"
+                linear.pixels[:] = px.astype(np.float32).ravel()
+                node.image = linear
+            else:
+                loaded.colorspace_settings.name = "Non-Color"
+                node.image = loaded
+            node.image.alpha_mode = "STRAIGHT"
+            node.interpolation = "Linear"
+            node.extension = "REPEAT"
+            return node
+
+        if m_desc["model"] == "dielectric":
+            # Smooth glass: Fresnel reflection and refraction, tinted by the hue of `Tf`.
+            glass = nodes.new("ShaderNodeBsdfGlass")
+            glass.inputs["Roughness"].default_value = 0.0
+            glass.inputs["IOR"].default_value = m_desc["eta"]
+            glass.inputs["Color"].default_value = (*m_desc["tf"], 1.0)
+            nodes.remove(diffuse)
+            surface = glass.outputs["BSDF"]
+        elif m_desc["model"] == "mirror":
+            if m_desc["map_ks"] is not None:
+                raise SystemExit(f"material {name}: a textured mirror is not translated")
+            mirror = nodes.new("ShaderNodeBsdfGlossy")
+            mirror.inputs["Roughness"].default_value = 0.0
+            mirror.inputs["Color"].default_value = (*m_desc["ks"], 1.0)
+            nodes.remove(diffuse)
+            surface = mirror.outputs["BSDF"]
+        elif m_desc["map_kd"] is not None:
+            links.new(image(m_desc["map_kd"], True).outputs["Color"], diffuse.inputs["Color"])
             surface = diffuse.outputs["BSDF"]
-            if max(ke) > 0:
-                emission = nodes.new("ShaderNodeEmission")
-                emission.inputs["Color"].default_value = (*ke, 1.0)
-                emission.inputs["Strength"].default_value = 1.0
-                add = nodes.new("ShaderNodeAddShader")
-                links.new(diffuse.outputs["BSDF"], add.inputs[0])
-                links.new(emission.outputs["Emission"], add.inputs[1])
-                surface = add.outputs["Shader"]
-            links.new(surface, out.inputs["Surface"])
-            mesh.materials.append(mat)
-            obj = bpy.data.objects.new(f"shape{n}", mesh)
-            scene.collection.objects.link(obj)
-            n += 1
+        else:
+            diffuse.inputs["Color"].default_value = (*m_desc["kd"], 1.0)
+            surface = diffuse.outputs["BSDF"]
+        if max(m_desc["ke"]) > 0:
+            emission = nodes.new("ShaderNodeEmission")
+            emission.inputs["Color"].default_value = (*m_desc["ke"], 1.0)
+            # Front faces only, as tessera's (and MTL's) emitters: strength 1 − backfacing.
+            geometry = nodes.new("ShaderNodeNewGeometry")
+            front = nodes.new("ShaderNodeMath")
+            front.operation = "SUBTRACT"
+            front.inputs[0].default_value = 1.0
+            links.new(geometry.outputs["Backfacing"], front.inputs[1])
+            links.new(front.outputs["Value"], emission.inputs["Strength"])
+            add = nodes.new("ShaderNodeAddShader")
+            links.new(surface, add.inputs[0])
+            links.new(emission.outputs["Emission"], add.inputs[1])
+            surface = add.outputs["Shader"]
+        if m_desc["map_d"] is not None or m_desc["opacity"] < 1.0:
+            # Opacity = d × the map's alpha: the chance a ray stops; else it passes unchanged.
+            mix = nodes.new("ShaderNodeMixShader")
+            transparent = nodes.new("ShaderNodeBsdfTransparent")
+            factor = nodes.new("ShaderNodeMath")
+            factor.operation = "MULTIPLY"
+            factor.inputs[1].default_value = m_desc["opacity"]
+            if m_desc["map_d"] is not None:
+                links.new(image(m_desc["map_d"], False).outputs["Alpha"], factor.inputs[0])
+            else:
+                factor.inputs[0].default_value = 1.0
+            links.new(factor.outputs["Value"], mix.inputs["Fac"])
+            links.new(transparent.outputs["BSDF"], mix.inputs[1])
+            links.new(surface, mix.inputs[2])
+            surface = mix.outputs["Shader"]
+        links.new(surface, out.inputs["Surface"])
+        mesh.materials.append(mat)
+        obj = bpy.data.objects.new(f"shape{n}", mesh)
+        scene.collection.objects.link(obj)
     return scene
 
 

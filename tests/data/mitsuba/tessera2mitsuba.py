@@ -9,74 +9,76 @@ Renders `--passes` passes of `--spp / --passes` samples with seeds seed, seed + 
 LLVM variant holds a whole pass in memory) and writes their mean; `OUT.var.exr` holds the
 variance of that mean per pixel, estimated from the passes (the reference's own noise).
 
-The scene is translated to what tessera models, statement by statement: the pinhole look-at
-camera (vertical field of view), a box pixel filter, the independent sampler, the `path`
-integrator (max_depth -1 = unbounded with Russian roulette; tessera's --max-depth N is Mitsuba's
-max_depth N: both count path segments, the camera ray included), and per MTL material: `Kd` as a
-two-sided `diffuse`, `Ke` as a one-sided `area` emitter on the side of the counter-clockwise
-normal. Mitsuba's `obj` loader ignores MTL files, so every material's faces are written to an OBJ
-of their own (face normals, as tessera shades with the geometric normal).
+The scene is translated to what tessera models, statement by statement (tests/data/
+tessera_scene.py reads it by tessera's rules): the pinhole look-at camera (vertical field of
+view), a box pixel filter, the independent sampler, the `path` integrator (max_depth -1 =
+unbounded with Russian roulette; tessera's --max-depth N is Mitsuba's max_depth N: both count
+path segments, the camera ray included), and per material: a two-sided `diffuse` (`Kd` or a
+bitmap for `map_Kd`: sRGB, bilinear, repeat), the glossy lobe as `roughconductor` (GGX, visible
+normals, `material = none`: no Fresnel) and the mirror as `conductor` (`none`), each blended
+with the diffuse part (see `bsdf`), glass as `dielectric` (`Ni`, its `Tf`
+hue as `specular_transmittance`), `Ke` as a one-sided `area` emitter. Mitsuba's `obj` loader
+ignores MTL files, so every material's faces are written to an OBJ of their own, with face
+normals unless the file gives `vn`. Cut-outs are refused: Mitsuba's shadow rays ignore opacity
+(tests/data/cycles/tessera2cycles.py renders them).
 """
 import argparse
 import os
 import sys
 import tempfile
 
-try:
-    import tomllib
-except ImportError:  # Python < 3.11
-    import tomli as tomllib
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+import tessera_scene  # noqa: E402
 
 
-def parse_mtl(path):
-    """name -> {statement: [values]}"""
-    materials, current = {}, None
-    for line in open(path):
-        w = line.split()
-        if not w or w[0].startswith("#"):
-            continue
-        if w[0] == "newmtl":
-            current = " ".join(w[1:])
-            materials[current] = {}
-        elif current is not None:
-            materials[current][w[0]] = w[1:]
-    return materials
+def rgb(v):
+    return {"type": "rgb", "value": v}
 
 
-def parse_obj(path):
-    """Vertices and the triangles (fan-triangulated) of each material: (verts, {material: [(a, b, c)]}, mtllibs)."""
-    verts, faces, mtllibs, current = [], {}, [], None
-    for line in open(path):
-        w = line.split()
-        if not w:
-            continue
-        if w[0] == "v":
-            verts.append(tuple(float(x) for x in w[1:4]))
-        elif w[0] == "mtllib":
-            mtllibs += w[1:]
-        elif w[0] == "usemtl":
-            current = " ".join(w[1:])
-        elif w[0] == "f":
-            idx = []
-            for item in w[1:]:
-                i = int(item.split("/")[0])
-                idx.append(i - 1 if i > 0 else len(verts) + i)
-            for k in range(1, len(idx) - 1):
-                faces.setdefault(current, []).append((idx[0], idx[k], idx[k + 1]))
-    return verts, faces, mtllibs
+def texture_or(value, map_, scale=1.0):
+    """An RGB constant, or a bitmap texture (sRGB, bilinear, repeat) where a map is given."""
+    if map_ is None:
+        return rgb([c * scale for c in value])
+    path, s, o = map_
+    if scale != 1.0 or s != [1.0, 1.0] or o != [0.0, 0.0]:
+        raise SystemExit(f"{path}: a scaled or offset texture is not translated")
+    return {"type": "bitmap", "filename": path, "filter_type": "bilinear", "wrap_mode": "repeat"}
 
 
-def floats(values, n=3):
-    v = [float(x) for x in values[:n]]
-    return v if len(v) == n else v * n
+def bsdf(m):
+    """tessera's material as Mitsuba BSDFs (the sum `Kd/π + Ks·lobe` as a blend of weight
+    w = max Ks / (max Kd + max Ks) of the parts divided by their weights, which keeps each
+    reflectance within [0, 1] when `Kd + Ks ≤ 1`)."""
+    import mitsuba as mi  # noqa: F401
+
+    kd, ks = m["kd"], m["ks"]
+    diffuse = lambda scale: {"type": "diffuse", "reflectance": texture_or(kd, m["map_kd"], scale)}
+    if m["model"] == "dielectric":
+        return {"type": "dielectric", "int_ior": m["eta"], "ext_ior": 1.0,
+                "specular_transmittance": rgb(m["tf"])}
+    if m["model"] == "diffuse":
+        return {"type": "twosided", "bsdf": diffuse(1.0)}
+    if m["model"] == "mirror":
+        lobe = lambda scale: {"type": "conductor", "material": "none",
+                              "specular_reflectance": texture_or(ks, m["map_ks"], scale)}
+    else:
+        lobe = lambda scale: {"type": "roughconductor", "material": "none", "distribution": "ggx",
+                              "alpha": m["alpha"], "sample_visible": True,
+                              "specular_reflectance": texture_or(ks, m["map_ks"], scale)}
+    if max(kd) <= 0 and m["map_kd"] is None:
+        return {"type": "twosided", "bsdf": lobe(1.0)}
+    if m["map_kd"] is not None or m["map_ks"] is not None:
+        raise SystemExit("a textured glossy or mirror material is not translated")
+    w = max(ks) / (max(kd) + max(ks))
+    return {"type": "twosided", "bsdf": {"type": "blendbsdf", "weight": w,
+                                         "bsdf_0": diffuse(1.0 / (1.0 - w)), "bsdf_1": lobe(1.0 / w)}}
 
 
 def to_mitsuba(scene_path, workdir, max_depth, spp, seed):
     import mitsuba as mi
 
-    root = os.path.dirname(os.path.abspath(scene_path))
-    scene = tomllib.load(open(scene_path, "rb"))
-    cam, film = scene["camera"], scene["film"]
+    desc, shapes = tessera_scene.load(scene_path)
+    cam, film = desc["camera"], desc["film"]
     d = {
         "type": "scene",
         "integrator": {"type": "path", "max_depth": max_depth},
@@ -98,38 +100,15 @@ def to_mitsuba(scene_path, workdir, max_depth, spp, seed):
             },
         },
     }
-    n = 0
-    for mesh in scene.get("mesh", []):
-        obj_path = os.path.join(root, mesh["obj"])
-        verts, faces, mtllibs = parse_obj(obj_path)
-        materials = {}
-        for lib in mtllibs:
-            materials.update(parse_mtl(os.path.join(os.path.dirname(obj_path), lib)))
-        for name, tris in faces.items():
-            m = materials.get(name, {})
-            out = os.path.join(workdir, f"shape{n}.obj")
-            used = sorted({i for t in tris for i in t})
-            remap = {v: k + 1 for k, v in enumerate(used)}
-            with open(out, "w") as f:
-                for v in used:
-                    f.write("v %r %r %r\n" % verts[v])
-                for a, b, c in tris:
-                    f.write(f"f {remap[a]} {remap[b]} {remap[c]}\n")
-            kd = floats(m["Kd"]) if "Kd" in m else [0.5, 0.5, 0.5]
-            shape = {
-                "type": "obj",
-                "filename": out,
-                "face_normals": True,
-                "bsdf": {
-                    "type": "twosided",
-                    "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": kd}},
-                },
-            }
-            ke = floats(m["Ke"]) if "Ke" in m else [0, 0, 0]
-            if max(ke) > 0:
-                shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": ke}}
-            d[f"shape{n}"] = shape
-            n += 1
+    for n, (m, name, v, vt, vn, tris) in enumerate(shapes):
+        if m["map_d"] is not None or m["opacity"] < 1.0:
+            raise SystemExit(f"material {name}: Mitsuba's shadow rays ignore opacity; use Cycles")
+        out = os.path.join(workdir, f"shape{n}.obj")
+        has_normals = tessera_scene.write_obj(out, v, vt, vn, tris)
+        shape = {"type": "obj", "filename": out, "face_normals": not has_normals, "bsdf": bsdf(m)}
+        if max(m["ke"]) > 0:
+            shape["emitter"] = {"type": "area", "radiance": rgb(m["ke"])}
+        d[f"shape{n}"] = shape
     return d
 
 

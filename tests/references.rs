@@ -1,0 +1,177 @@
+//! The materials against independent renderers: one small scene per feature an OBJ/MTL file
+//! can ask for (tests/data/materials, made by its `make_scenes.py`), each compared with a
+//! reference at 16,384 spp (`references.sh`) from Mitsuba 3 or Blender's Cycles: Cycles for the
+//! cut-out (Mitsuba's shadow rays ignore opacity) and the glass (Mitsuba 3 renders that scene
+//! 0.15 % darker than both Cycles and tessera, z ≈ 2.5 at 65,536 spp). Each reference comes with
+//! its own per-pixel variance of the mean (`.var.exr`, from 16 independent passes), so a
+//! comparison's standard error counts both renderers' noise.
+//!
+//! Fixed seed, independent sampler (honest standard errors). Tolerances in standard errors:
+//! the image mean per channel within `MEAN_Z`, every 8×8-pixel block mean within `BLOCK_Z`
+//! (64 blocks × 3 channels per scene: |z| > 5 has probability about 1e-4 for correct
+//! renderers). Run with `--nocapture` to see each feature's bias ± standard error.
+
+mod common;
+
+use common::*;
+use tessera_job::exr::{self, RgbImage};
+use tessera_job::{Film, LightSamplerKind, RenderSettings, SamplerKind};
+
+const MEAN_Z: f64 = 4.0;
+const BLOCK_Z: f64 = 5.0;
+const BLOCK: usize = 8;
+
+struct Reference {
+    mean: RgbImage,
+    variance_of_mean: RgbImage,
+}
+
+fn reference(name: &str) -> Reference {
+    let dir = repo().join("tests/data/references");
+    let read =
+        |file: String| exr::read_rgb(&dir.join(&file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+    Reference {
+        mean: read(format!("{name}.exr")),
+        variance_of_mean: read(format!("{name}.var.exr")),
+    }
+}
+
+/// Mean, and variance of that mean, of ours and of the reference over a set of pixels.
+#[derive(Default)]
+struct Region {
+    ours: [f64; 3],
+    ours_var: [f64; 3],
+    reference: [f64; 3],
+    reference_var: [f64; 3],
+}
+
+impl Region {
+    fn add(&mut self, film: &Film, r: &Reference, i: usize) {
+        let (m, v) = (film.pixels[i].mean(), film.pixels[i].variance_of_mean());
+        for c in 0..3 {
+            self.ours[c] += m[c];
+            self.ours_var[c] += v[c];
+            self.reference[c] += r.mean.rgb[i][c] as f64;
+            self.reference_var[c] += r.variance_of_mean.rgb[i][c] as f64;
+        }
+    }
+
+    /// `(ours − reference) / reference` and its standard error, and the z score, per channel.
+    fn compare(&self, c: usize) -> (f64, f64, f64) {
+        let diff = self.ours[c] - self.reference[c];
+        let se = (self.ours_var[c] + self.reference_var[c]).sqrt();
+        let z = if se > 0.0 { diff / se } else { 0.0 };
+        (diff / self.reference[c], se / self.reference[c], z)
+    }
+}
+
+fn check(feature: &str, reference_name: &str, spp: u32) {
+    let r = reference(reference_name);
+    let scene = load(&repo().join(format!("tests/data/materials/{feature}/scene.toml")));
+    let settings = RenderSettings {
+        spp,
+        seed: 7,
+        sampler: SamplerKind::Independent,
+        light_sampler: LightSamplerKind::Power,
+        max_depth: None,
+        mis: true,
+    };
+    let film = render(&scene, &settings);
+    assert_all_finite(&film);
+    let (w, h) = (r.mean.width, r.mean.height);
+    assert_eq!((film.width as usize, film.height as usize), (w, h));
+
+    let mut image = Region::default();
+    for i in 0..w * h {
+        image.add(&film, &r, i);
+    }
+    let mut report = format!("{feature} vs {reference_name} ({spp} spp):");
+    for c in 0..3 {
+        let (rel, se, z) = image.compare(c);
+        report += &format!(
+            " {}: {:+.3} ± {:.3} % (z {:+.2})",
+            ["R", "G", "B"][c],
+            100.0 * rel,
+            100.0 * se,
+            z
+        );
+        assert!(
+            z.abs() < MEAN_Z,
+            "{report}\nimage mean, channel {c}: z = {z}"
+        );
+    }
+
+    let mut worst = (0.0f64, 0, 0, 0);
+    for by in 0..h / BLOCK {
+        for bx in 0..w / BLOCK {
+            let mut block = Region::default();
+            for y in by * BLOCK..(by + 1) * BLOCK {
+                for x in bx * BLOCK..(bx + 1) * BLOCK {
+                    block.add(&film, &r, y * w + x);
+                }
+            }
+            for c in 0..3 {
+                let z = block.compare(c).2;
+                if z.abs() > worst.0.abs() {
+                    worst = (z, bx, by, c);
+                }
+            }
+        }
+    }
+    report += &format!(
+        "; worst {BLOCK}×{BLOCK} block z {:+.2} (block {}, {}, channel {})",
+        worst.0, worst.1, worst.2, worst.3
+    );
+    println!("{report}");
+    assert!(
+        worst.0.abs() < BLOCK_Z,
+        "{report}\nblock ({}, {}) channel {}: z = {}",
+        worst.1,
+        worst.2,
+        worst.3,
+        worst.0
+    );
+}
+
+/// `map_Kd` (PNG, sRGB, bilinear, repeated three times across the floor with `vt` beyond 1).
+#[test]
+fn textured_floor_matches_mitsuba() {
+    check("textured", "materials-textured-mitsuba3", 1024);
+}
+
+/// `illum 5` (`Ks` 0.9): a perfect mirror reflecting the room, a red block and the emitter.
+/// 4,096 spp: the floor lit by the emitter's image in the mirror is found by BSDF sampling
+/// only, a skewed estimate whose variance 1,024 spp underestimates in some blocks.
+#[test]
+fn mirror_matches_mitsuba() {
+    check("mirror", "materials-mirror-mitsuba3", 4096);
+}
+
+/// `illum 7` (`Ni` 1.5): a faceted glass sphere before a textured wall: refraction,
+/// Fresnel, total internal reflection, and the caustic (found by BSDF sampling only, hence
+/// 4,096 spp as for the mirror).
+#[test]
+fn glass_sphere_matches_cycles() {
+    check("glass", "materials-glass-cycles", 4096);
+}
+
+/// Interpolated `vn` normals on a coarse diffuse sphere. Mitsuba 3 reflects light arriving
+/// below a facet's geometric plane if it is above the shading normal's; tessera does not (the
+/// light came through the object). That makes Mitsuba 0.044 ± 0.009 % brighter in red (the
+/// ball's colour) at 8,192 spp, which this test's standard error (0.024 %) does not resolve.
+#[test]
+fn smooth_normals_match_mitsuba() {
+    check("smooth", "materials-smooth-mitsuba3", 1024);
+}
+
+/// `Kd` + `Ks` with `Ns` (GGX) lit by a small and a large emitter: both MIS strategies matter.
+#[test]
+fn glossy_floor_matches_mitsuba() {
+    check("glossy", "materials-glossy-mitsuba3", 1024);
+}
+
+/// `map_d` (PNG alpha): holes in a panel for camera rays, shadow rays and bounces.
+#[test]
+fn cutout_matches_cycles() {
+    check("cutout", "materials-cutout-cycles", 1024);
+}
