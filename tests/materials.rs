@@ -231,3 +231,90 @@ fn mis_keeps_the_closed_box_edges_free_of_fireflies() {
         "the test must see what MIS removes: {without} vs {with}"
     );
 }
+
+/// The McGuire boxes shipped in `scenes/mcguire-cornell/` (third-party files, unchanged) are
+/// read as their MTL files describe them, and what made them black before renders: the mirror
+/// block and the water reflect and transmit light.
+#[test]
+fn mcguire_boxes_render_as_their_files_say() {
+    use tessera_scene::{SurfaceModel, alpha_from_ns};
+    let root = repo().join("scenes/mcguire-cornell");
+    let read = |name: &str| {
+        let bundle = tessera_scene::bundle::read(&root.join(name)).unwrap();
+        (tessera_scene::load(&bundle).unwrap(), bundle)
+    };
+    let material = |d: &tessera_scene::SceneDescription, name: &str| {
+        d.materials
+            .iter()
+            .find(|m| m.name == name)
+            .unwrap_or_else(|| panic!("no material {name}"))
+            .clone()
+    };
+
+    let (mirror, _) = read("mirror.toml");
+    let tall = material(&mirror, "tallBox");
+    assert_eq!(tall.model, SurfaceModel::Mirror);
+    assert_eq!(tall.ks.to_array(), [0.95; 3]);
+
+    let (water, _) = read("water.toml");
+    assert_eq!(
+        material(&water, "water").model,
+        SurfaceModel::Dielectric { eta: 1.33 }
+    );
+    assert_eq!(
+        material(&water, "rightSphere").model,
+        SurfaceModel::Dielectric { eta: 2.5 }
+    );
+    assert_eq!(material(&water, "leftSphere").model, SurfaceModel::Mirror);
+    assert!(
+        !water.mesh.normal_triangles.is_empty(),
+        "the water box's spheres carry vn normals"
+    );
+    let tf_warning = water
+        .warnings
+        .iter()
+        .find(|w| w.contains("'water'"))
+        .expect("a warning for the water's Tf strength");
+    assert!(tf_warning.contains("Tf"), "{tf_warning}");
+
+    let (glossy, _) = read("glossy.toml");
+    let floor = material(&glossy, "floor");
+    assert_eq!(
+        floor.model,
+        SurfaceModel::Glossy {
+            alpha: alpha_from_ns(80.0)
+        }
+    );
+    let total = (floor.kd + floor.ks).max_element();
+    assert!(
+        (total - 1.0).abs() < 1e-6,
+        "Kd + Ks scaled to 1, got {total}"
+    );
+
+    // The water box (its own 320 × 256 film): the lower third of the image (the water and
+    // what it shows) is lit, and every pixel is finite. Its mean is 0.5 of the image's; with the
+    // water and the mirror sphere read as the dark Lambertian `Kd 0.01` the seed saw, 0.05.
+    let scene = load(&root.join("water.toml"));
+    let settings = RenderSettings {
+        spp: 16,
+        seed: 3,
+        sampler: SamplerKind::Sobol,
+        light_sampler: LightSamplerKind::Power,
+        max_depth: None,
+        mis: true,
+    };
+    let film = render(&scene, &settings);
+    assert_all_finite(&film);
+    let (w, h) = (film.width as usize, film.height as usize);
+    let luminance = |p: &tessera_job::PixelSum| p.mean().iter().sum::<f64>() / 3.0;
+    let image: f64 = film.pixels.iter().map(luminance).sum::<f64>() / (w * h) as f64;
+    let bottom: f64 = film.pixels[w * (2 * h / 3)..]
+        .iter()
+        .map(luminance)
+        .sum::<f64>()
+        / (w * (h - 2 * h / 3)) as f64;
+    assert!(
+        bottom > 0.25 * image,
+        "water region mean {bottom} vs image mean {image}"
+    );
+}
