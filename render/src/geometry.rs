@@ -74,6 +74,7 @@ pub struct PreparedRay {
 
 impl PreparedRay {
     /// `direction` need not be normalised; distances `t` are in units of its length.
+    #[inline(always)]
     pub fn new(origin: Vec3A, direction: Vec3A) -> Self {
         let a = direction.abs();
         let kz = if a.x > a.y {
@@ -219,8 +220,9 @@ impl From<&Triangle> for TriangleSoa {
 
 impl TriangleSoa {
     /// The same watertight test as [`Triangle::intersect`], with the same arithmetic on each
-    /// vertex and edge (so the same answers), three vertices at a time.
-    #[inline]
+    /// vertex and edge (so the same answers), three vertices at a time. Always inlined into
+    /// the traversal's leaf test (out of line it costs ~10 % of a Cornell box render).
+    #[inline(always)]
     pub fn intersect(&self, ray: &PreparedRay, t_max: f32) -> Option<TriangleHit> {
         let [ox, oy, oz] = ray.origin_permuted;
         let x = self.c[ray.kx] - Vec3A::splat(ox);

@@ -158,12 +158,34 @@ impl Sampler {
         }
     }
 
-    /// 64 hashed bits for the next dimension. For `sobol` they do not depend on the sample index
-    /// (they are the dimension's scrambles); for `independent` they do.
+    /// The next dimension a `get_*` call will use.
+    #[inline]
+    pub fn dimension(&self) -> u32 {
+        self.dimension
+    }
+
+    /// Leave `count` dimensions to be read later (or never) with the `*_at` calls: the
+    /// dimensions after them are the same whether those are read or not.
+    #[inline]
+    pub fn reserve(&mut self, count: u32) -> u32 {
+        let first = self.dimension;
+        self.dimension += count;
+        first
+    }
+
+    /// 64 hashed bits for the next dimension.
     #[inline]
     fn next_hash(&mut self) -> u64 {
-        let d = self.dimension as u64;
+        let d = self.dimension;
         self.dimension += 1;
+        self.hash_at(d)
+    }
+
+    /// 64 hashed bits for dimension `d`. For `sobol` they do not depend on the sample index
+    /// (they are the dimension's scrambles); for `independent` they do.
+    #[inline]
+    fn hash_at(&self, d: u32) -> u64 {
+        let d = d as u64;
         match self.kind {
             SamplerKind::Independent => mix64(
                 mix64(self.base ^ (self.index as u64).wrapping_mul(0xd1b5_4a32_d192_ed03)) ^ d,
@@ -185,6 +207,24 @@ impl Sampler {
     #[inline]
     pub fn get_1d(&mut self) -> f32 {
         let h = self.next_hash();
+        self.value_1d(h)
+    }
+
+    /// The number [`get_1d`](Self::get_1d) gives at dimension `d` (one left by
+    /// [`reserve`](Self::reserve)).
+    #[inline]
+    pub fn get_1d_at(&self, d: u32) -> f32 {
+        self.value_1d(self.hash_at(d))
+    }
+
+    /// The numbers [`get_2d`](Self::get_2d) gives at dimension `d`.
+    #[inline]
+    pub fn get_2d_at(&self, d: u32) -> (f32, f32) {
+        self.value_2d(self.hash_at(d))
+    }
+
+    #[inline]
+    fn value_1d(&self, h: u64) -> f32 {
         match self.kind {
             SamplerKind::Independent => to_unit(h as u32),
             SamplerKind::Sobol => {
@@ -198,6 +238,11 @@ impl Sampler {
     #[inline]
     pub fn get_2d(&mut self) -> (f32, f32) {
         let h = self.next_hash();
+        self.value_2d(h)
+    }
+
+    #[inline]
+    fn value_2d(&self, h: u64) -> (f32, f32) {
         match self.kind {
             SamplerKind::Independent => (to_unit(h as u32), to_unit((h >> 32) as u32)),
             SamplerKind::Sobol => {
@@ -226,6 +271,25 @@ mod tests {
                 }
             }
             assert_eq!(sobol_dim1(i), x, "index {i}");
+        }
+    }
+
+    #[test]
+    fn reserved_dimensions_read_later_equal_the_sequential_ones() {
+        for kind in [SamplerKind::Sobol, SamplerKind::Independent] {
+            let mut a = Sampler::new(kind, 9, 1234, 77);
+            let mut b = a.clone();
+            let seq = (a.get_1d(), a.get_2d(), a.get_1d(), a.get_2d());
+            let first = b.reserve(4);
+            let after = b.get_1d();
+            assert_eq!(after, a.get_1d(), "{kind:?}: the dimension after the block");
+            let lazy = (
+                b.get_1d_at(first),
+                b.get_2d_at(first + 1),
+                b.get_1d_at(first + 2),
+                b.get_2d_at(first + 3),
+            );
+            assert_eq!(seq, lazy, "{kind:?}");
         }
     }
 

@@ -77,6 +77,13 @@ impl Bsdf {
         }
     }
 
+    /// Whether [`sample`](Self::sample) reads its one-dimensional number `uc` (to choose a
+    /// lobe, or reflection against refraction). A Lambertian BSDF has one lobe and does not.
+    #[inline]
+    pub fn chooses_a_lobe(&self) -> bool {
+        !matches!(self, Bsdf::Diffuse(_))
+    }
+
     /// Whether the BSDF reflects no light at all (a path ends there).
     #[inline]
     pub fn is_black(&self) -> bool {
