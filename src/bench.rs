@@ -14,7 +14,7 @@ use tessera_render::bvh::BvhPreset;
 use tessera_render::render::directly_visible_emitter_mask;
 
 use crate::args::SettingsArgs;
-use crate::local::{load_scene, render_with_progress, thread_pool};
+use crate::local::{render_with_progress, thread_pool};
 use crate::metrics::compare;
 
 #[derive(Args)]
@@ -47,7 +47,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
     if args.farm {
         return farm_overhead(&args);
     }
-    let mut scene = load_scene(args.scene.as_deref())?;
+    let before_load = peak_resident_bytes();
+    let start = Instant::now();
+    let (bundle, description) = crate::local::load_description(args.scene.as_deref())?;
+    let parsed = start.elapsed().as_secs_f64();
+    let mut scene = tessera_render::Scene::build(description, &bundle)?;
+    let loaded = start.elapsed().as_secs_f64();
+    drop(bundle);
+    let after_load = peak_resident_bytes();
     let pool = thread_pool(args.threads)?;
     let mut base = args.settings.apply(scene.settings);
     if args.settings.spp.is_none() {
@@ -83,6 +90,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
         base.spp,
         base.max_depth
             .map_or("unbounded".to_string(), |d| d.to_string()),
+    );
+    println!(
+        "load {loaded:.3} s (read + parse {parsed:.3} s, normals + emitters + BVH {:.3} s), peak resident {:.1} MB ({:.1} MB before loading)",
+        loaded - parsed,
+        after_load as f64 / 1e6,
+        before_load as f64 / 1e6,
     );
     if let Some(r) = &reference {
         println!(
@@ -158,6 +171,18 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The process's peak resident memory so far (`VmHWM`), in bytes; 0 where /proc does not say.
+fn peak_resident_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
 }
 
 /// Msamples/s of the same job three ways, in one run. The machine is shared and its speed

@@ -26,10 +26,14 @@ fn sample_ranges_add_up_bit_for_bit() {
         let (c, _) = render_film(&scene, &s, 8..20, 32, &|_| {});
         // Merge in a different order than the samples were drawn.
         let mut merged = c.clone();
-        for (i, p) in merged.pixels.iter_mut().enumerate() {
-            p.merge(&a.pixels[i]);
-            p.merge(&b.pixels[i]);
-        }
+        let all = tessera_job::Tile {
+            x: 0,
+            y: 0,
+            width: merged.width,
+            height: merged.height,
+        };
+        merged.add_tile(&all, &a.row_major());
+        merged.add_tile(&all, &b.row_major());
         assert_eq!(
             merged, whole,
             "{sampler:?}: [0,7) + [7,8) + [8,20) differs from [0,20)"

@@ -33,7 +33,7 @@ fn check_furnace(rho: f32) {
     let expected = le as f64 / (1.0 - rho as f64);
     for sampler in [SamplerKind::Independent, SamplerKind::Sobol] {
         let film = render(&scene, &settings(1024, sampler, LightSamplerKind::Power));
-        for (i, p) in film.pixels.iter().enumerate() {
+        for (i, p) in film.row_major().iter().enumerate() {
             let (m, v) = (p.mean(), p.variance_of_mean());
             for c in 0..3 {
                 let z = (m[c] - expected) / v[c].sqrt();
@@ -267,7 +267,7 @@ fn cornell_box_matches_the_mitsuba_reference() {
             for y in by * block..(by + 1) * block {
                 for x in bx * block..(bx + 1) * block {
                     let i = y * 256 + x;
-                    let (pm, pv) = (film.pixels[i].mean(), film.pixels[i].variance_of_mean());
+                    let (pm, pv) = (film.pixel_at(i).mean(), film.pixel_at(i).variance_of_mean());
                     for c in 0..3 {
                         m[c] += pm[c];
                         v[c] += pv[c];

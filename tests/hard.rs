@@ -30,9 +30,9 @@ fn settings(spp: u32, light_sampler: LightSamplerKind) -> RenderSettings {
 fn mean_z(a: &Film, b: &Film, exclude: &[bool]) -> [f64; 3] {
     let (mut d, mut v) = ([0.0f64; 3], [0.0f64; 3]);
     for ((pa, pb), _) in a
-        .pixels
+        .row_major()
         .iter()
-        .zip(&b.pixels)
+        .zip(&b.row_major())
         .zip(exclude)
         .filter(|(_, m)| !**m)
     {
@@ -65,11 +65,13 @@ fn worst_block_z(a: &Film, b: &Film, exclude: &[bool]) -> f64 {
             for c in 0..3 {
                 let d: f64 = idx
                     .iter()
-                    .map(|&i| a.pixels[i].mean()[c] - b.pixels[i].mean()[c])
+                    .map(|&i| a.pixel_at(i).mean()[c] - b.pixel_at(i).mean()[c])
                     .sum();
                 let v: f64 = idx
                     .iter()
-                    .map(|&i| a.pixels[i].variance_of_mean()[c] + b.pixels[i].variance_of_mean()[c])
+                    .map(|&i| {
+                        a.pixel_at(i).variance_of_mean()[c] + b.pixel_at(i).variance_of_mean()[c]
+                    })
                     .sum();
                 if v > 0.0 {
                     worst = worst.max((d / v.sqrt()).abs());
@@ -82,7 +84,7 @@ fn worst_block_z(a: &Film, b: &Film, exclude: &[bool]) -> f64 {
 
 /// The sum of green over the pixels kept.
 fn kept_sum(f: &Film, exclude: &[bool]) -> f64 {
-    f.pixels
+    f.row_major()
         .iter()
         .zip(exclude)
         .filter(|(_, m)| !**m)
@@ -111,7 +113,7 @@ fn tiny_bright_light_is_finite_and_converges_to_the_small_light() {
     let mask: Vec<bool> = [&tiny, &small, &normal]
         .iter()
         .map(|sc| directly_visible_emitter_mask(sc))
-        .fold(vec![false; a.pixels.len()], |acc, m| {
+        .fold(vec![false; a.pixel_count()], |acc, m| {
             acc.iter().zip(m).map(|(x, y)| *x || y).collect()
         });
     let z = mean_z(&a, &b, &mask);
@@ -156,7 +158,12 @@ fn scaled_and_far_boxes_match_the_untransformed_one() {
         );
         // No pixel goes black where the reference is lit (self-intersection) or lit where it is
         // black (a leak).
-        for (i, (p, r)) in film.pixels.iter().zip(&reference.pixels).enumerate() {
+        for (i, (p, r)) in film
+            .row_major()
+            .iter()
+            .zip(&reference.row_major())
+            .enumerate()
+        {
             let (m, rm) = (p.mean()[1], r.mean()[1]);
             assert!((m == 0.0) == (rm == 0.0), "{name}: pixel {i}: {m} vs {rm}");
         }
@@ -181,7 +188,7 @@ fn many_lights_spatial_has_far_lower_variance_than_uniform_and_power() {
     let mask = directly_visible_emitter_mask(&scene);
     let variance = |kind| -> f64 {
         let film = render(&scene, &settings(64, kind));
-        film.pixels
+        film.row_major()
             .iter()
             .zip(&mask)
             .filter(|(_, m)| !**m)
@@ -216,7 +223,7 @@ fn a_thin_slab_at_grazing_angles_shows_no_seams() {
     let plane = hard("grazing/plane.toml");
     let s = settings(512, LightSamplerKind::Power);
     let (a, b) = (render(&slab, &s), render(&plane, &s));
-    let none = vec![false; a.pixels.len()];
+    let none = vec![false; a.pixel_count()];
     let z = max_abs_z(&a, &b);
     assert!(
         z < PIXEL_Z,
@@ -225,7 +232,7 @@ fn a_thin_slab_at_grazing_angles_shows_no_seams() {
     let mz = mean_z(&a, &b, &none);
     assert!(mz.iter().all(|z| z.abs() < MEAN_Z), "{mz:?}");
     // The slab's top is lit: no black pixels where the plane is lit.
-    for (p, q) in a.pixels.iter().zip(&b.pixels) {
+    for (p, q) in a.row_major().iter().zip(&b.row_major()) {
         assert!((p.mean()[0] == 0.0) == (q.mean()[0] == 0.0));
     }
 }
@@ -244,7 +251,7 @@ fn furnace_with_albedo_0_99_is_unbiased() {
         "image mean {} vs {expected}: z = {z}",
         mean[0]
     );
-    for p in &film.pixels {
+    for p in &film.row_major() {
         let z = (p.mean()[0] - expected) / p.variance_of_mean()[0].sqrt();
         assert!(
             z.abs() < PIXEL_Z,
@@ -279,8 +286,8 @@ fn dynamic_range_1e6_and_1e_minus_6_is_finite_and_additive() {
     // Light is additive: both = bright + dim, per pixel, within standard errors.
     let mut worst = 0.0f64;
     let mut dim_seen = false;
-    for i in 0..both.pixels.len() {
-        let (b, l, d) = (&both.pixels[i], &bright.pixels[i], &dim.pixels[i]);
+    for i in 0..both.pixel_count() {
+        let (b, l, d) = (&both.pixel_at(i), &bright.pixel_at(i), &dim.pixel_at(i));
         for c in 0..3 {
             let diff = b.mean()[c] - l.mean()[c] - d.mean()[c];
             let v = b.variance_of_mean()[c] + l.variance_of_mean()[c] + d.variance_of_mean()[c];
@@ -305,5 +312,5 @@ fn degenerate_input_warns_and_renders_finite() {
         "the zero-area emitters are dropped, the quad kept"
     );
     let film = render(&scene, &settings(16, LightSamplerKind::Spatial));
-    assert!(film.pixels.iter().any(|p| p.mean()[0] > 0.0));
+    assert!(film.row_major().iter().any(|p| p.mean()[0] > 0.0));
 }

@@ -84,7 +84,7 @@ fn settings(spp: u32, mis: bool) -> RenderSettings {
 
 /// Every pixel's mean with its standard error (green channel).
 fn pixels(film: &tessera_job::Film) -> Vec<(f64, f64)> {
-    film.pixels
+    film.row_major()
         .iter()
         .map(|p| (p.mean()[1], p.variance_of_mean()[1].sqrt()))
         .collect()
@@ -210,7 +210,7 @@ fn mis_keeps_the_closed_box_edges_free_of_fireflies() {
             mean[1],
             se[1]
         );
-        film.pixels
+        film.row_major()
             .iter()
             .map(|p| (p.mean()[1] / 2.0 - 1.0).abs())
             .fold(0.0, f64::max)
@@ -307,8 +307,8 @@ fn mcguire_boxes_render_as_their_files_say() {
     assert_all_finite(&film);
     let (w, h) = (film.width as usize, film.height as usize);
     let luminance = |p: &tessera_job::PixelSum| p.mean().iter().sum::<f64>() / 3.0;
-    let image: f64 = film.pixels.iter().map(luminance).sum::<f64>() / (w * h) as f64;
-    let bottom: f64 = film.pixels[w * (2 * h / 3)..]
+    let image: f64 = film.row_major().iter().map(luminance).sum::<f64>() / (w * h) as f64;
+    let bottom: f64 = film.row_major()[w * (2 * h / 3)..]
         .iter()
         .map(luminance)
         .sum::<f64>()

@@ -47,7 +47,7 @@ struct Region {
 
 impl Region {
     fn add(&mut self, film: &Film, r: &Reference, i: usize) {
-        let (m, v) = (film.pixels[i].mean(), film.pixels[i].variance_of_mean());
+        let (m, v) = (film.pixel_at(i).mean(), film.pixel_at(i).variance_of_mean());
         for c in 0..3 {
             self.ours[c] += m[c];
             self.ours_var[c] += v[c];

@@ -156,7 +156,7 @@ impl JobState {
     pub fn new(plan: Plan, film: Film, merged: &HashSet<BatchId>) -> JobState {
         let mut done = vec![0u64; plan.batch_count().div_ceil(64)];
         let mut counters = JobCounters {
-            samples_merged: film.pixels.iter().map(|p| p.count).sum(),
+            samples_merged: film.samples(),
             ..Default::default()
         };
         for b in merged.iter().filter(|b| plan.contains(**b)) {
@@ -602,7 +602,7 @@ mod tests {
 
     fn state() -> JobState {
         let plan = Plan::new(8, 4, 4, 4, 2); // 2 tiles × 2 passes
-        JobState::new(plan, Film::new(8, 4), &HashSet::new())
+        JobState::new(plan, Film::new(8, 4, 4), &HashSet::new())
     }
 
     fn sums(state: &JobState, b: BatchId, value: f32) -> Vec<u8> {
@@ -712,7 +712,11 @@ mod tests {
 
     #[test]
     fn an_idle_worker_gets_a_backup_and_the_first_result_wins() {
-        let mut s = JobState::new(Plan::new(4, 4, 4, 2, 2), Film::new(4, 4), &HashSet::new());
+        let mut s = JobState::new(
+            Plan::new(4, 4, 4, 2, 2),
+            Film::new(4, 4, 4),
+            &HashSet::new(),
+        );
         let t = Instant::now();
         let slow = s.join("slow", "x", 1, t).unwrap();
         let fast = s.join("fast", "y", 1, t).unwrap();
@@ -739,7 +743,7 @@ mod tests {
     fn slow_holds_all(fast_threads: u32, t: Instant) -> (JobState, String, String, Vec<BatchId>) {
         let mut s = JobState::new(
             Plan::new(16, 16, 4, 2, 2),
-            Film::new(16, 16),
+            Film::new(16, 16, 4),
             &HashSet::new(),
         );
         let slow = s.join("slow", "x", 1, t).unwrap();
@@ -821,7 +825,7 @@ mod tests {
     fn lease_size_follows_the_workers_throughput() {
         let mut s = JobState::new(
             Plan::new(64, 64, 4, 64, 1),
-            Film::new(64, 64),
+            Film::new(64, 64, 4),
             &HashSet::new(),
         );
         let t = Instant::now();

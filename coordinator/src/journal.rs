@@ -11,15 +11,23 @@
 //!
 //! File `journal` in the state folder:
 //! - a header record (the job's identity and plan parameters), then
-//! - batch records (tile, pass, sample range, sums) and snapshot records (every covered sample
-//!   range and the whole film's sums; written when the journal is compacted, as a new file that
-//!   atomically replaces the old one).
+//! - batch records (tile, pass, sample range, sums), or, in a compacted journal, a snapshot: one
+//!   coverage record (every covered sample range) then one tile record per tile that holds
+//!   samples (its absolute sums and counts). Compaction writes a new file (header, snapshot)
+//!   that atomically replaces the old one; batch records follow it as they merge.
 //!
-//! Each record is framed as `magic "TSJ2" | kind u8 | length u64 | CRC-32(kind, length, "frame")
+//! Each record is framed as `magic "TSJ3" | kind u8 | length u64 | CRC-32(kind, length, "frame")
 //! | payload | CRC-32(kind, length, payload)`, and the sums inside are the wire's trimmed
-//! encoding (about half of plain u128s). On open, a damaged or incomplete *final* record (a write torn by a
-//! crash) is discarded with a warning and the file truncated to the last consistent record; a
-//! damaged record anywhere else is an error that names its offset: never a silently wrong image.
+//! encoding (about half of plain u128s). Every record is at most a tile's sums (the coverage
+//! record: 16 bytes a batch), so the journal is read and written one record at a time: memory
+//! for it never grows with the image. On open, a damaged or incomplete *final* record (a write
+//! torn by a crash) is discarded with a warning and the file truncated to the last consistent
+//! record; a damaged record anywhere else is an error that names its offset: never a silently
+//! wrong image.
+//!
+//! When a job completes, the final checkpoint leaves the journal compacted to the final sums
+//! (about half the film's 104 bytes a pixel, trimmed), so the same job can later be resumed
+//! with more samples per pixel.
 
 use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
@@ -29,19 +37,23 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
-use tessera_job::sums::{decode_sums, encode_sums};
-use tessera_job::{BatchId, Film, JobSpec, PixelSum, Tile};
+use tessera_job::sums::encode_sums;
+use tessera_job::{BatchId, Film, JobSpec, PixelSum};
 
-const MAGIC: &[u8; 4] = b"TSJ2";
-/// The magic of format 1 (plain 96-byte sums), which this build no longer reads.
-const MAGIC_V1: &[u8; 4] = b"TSJ1";
+const MAGIC: &[u8; 4] = b"TSJ3";
+/// The magics of formats 1 (plain 96-byte sums) and 2 (one whole-film snapshot record), which
+/// this build no longer reads.
+const OLD_MAGICS: [(&[u8; 4], u32); 2] = [(b"TSJ1", 1), (b"TSJ2", 2)];
 /// Magic, kind, length, and a check of the kind and length (so a damaged length is told from
 /// a write cut short).
 const FRAME: usize = 4 + 1 + 8 + 4;
 const CHECK: usize = 4;
 const KIND_HEADER: u8 = b'H';
 const KIND_BATCH: u8 = b'B';
-const KIND_SNAPSHOT: u8 = b'S';
+/// A snapshot's covered sample ranges (it starts the snapshot).
+const KIND_COVERAGE: u8 = b'C';
+/// A snapshot's sums of one tile: `tile u32`, a count per pixel (u64), the trimmed sums.
+const KIND_TILE: u8 = b'T';
 pub const JOURNAL_FILE: &str = "journal";
 
 /// What identifies a job and its plan; every field is compared on resume.
@@ -197,23 +209,58 @@ fn batch_frame(c: &Coverage, sums: &[u8]) -> ([u8; FRAME + 16], [u8; CHECK]) {
     (head, check)
 }
 
-fn snapshot_payload(film: &Film, covered: &[Coverage]) -> Vec<u8> {
-    let mut p = Vec::new();
+fn coverage_payload(covered: &[Coverage]) -> Vec<u8> {
+    let mut p = Vec::with_capacity(8 + covered.len() * 16);
     p.extend_from_slice(&(covered.len() as u64).to_le_bytes());
     for c in covered {
         for v in [c.batch.tile, c.batch.pass, c.begin, c.end] {
             p.extend_from_slice(&v.to_le_bytes());
         }
     }
-    for px in &film.pixels {
-        p.extend_from_slice(&px.count.to_le_bytes());
+    p
+}
+
+fn tile_payload(index: usize, sums: &[PixelSum]) -> Vec<u8> {
+    let mut p = Vec::with_capacity(4 + sums.len() * 56);
+    p.extend_from_slice(&(index as u32).to_le_bytes());
+    for px in sums {
+        p.extend_from_slice(&{ px.count }.to_le_bytes());
     }
-    p.extend_from_slice(&encode_sums(&film.pixels));
+    p.extend_from_slice(&encode_sums(sums));
     p
 }
 
 fn u32_at(b: &[u8], i: usize) -> u32 {
     u32::from_le_bytes(b[i..i + 4].try_into().expect("4 bytes"))
+}
+
+/// The `tile, pass, begin, end` at byte `o` of a payload (the caller checked the length).
+fn coverage_at(b: &[u8], o: usize) -> Coverage {
+    Coverage {
+        batch: BatchId {
+            tile: u32_at(b, o),
+            pass: u32_at(b, o + 4),
+        },
+        begin: u32_at(b, o + 8),
+        end: u32_at(b, o + 12),
+    }
+}
+
+/// Add a covered range to `covered`; false if it is covered already (a snapshot holds it).
+fn cover(covered: &mut HashMap<BatchId, u32>, c: Coverage, tiles: usize) -> Result<bool, String> {
+    if c.batch.tile as usize >= tiles || c.begin >= c.end {
+        return Err("a record for a batch outside the job".into());
+    }
+    match covered.get(&c.batch) {
+        Some(&end) if c.end <= end => Ok(false),
+        Some(&end) if c.begin != end => {
+            Err("a record that does not continue its batch's samples".into())
+        }
+        _ => {
+            covered.insert(c.batch, c.end);
+            Ok(true)
+        }
+    }
 }
 
 /// The journal of one job, open for appending.
@@ -235,14 +282,12 @@ impl Journal {
         }
     }
 
-    /// Open (or create) the journal in `dir` for a job of `width × height` pixels, tiles from
-    /// `tiles`. With `fresh`, any existing journal is discarded. Returns what it held.
+    /// Open (or create) the journal in `dir` for a job whose film is `empty` (its size and
+    /// tiles). With `fresh`, any existing journal is discarded. Returns what it held.
     pub fn open(
         dir: &Path,
         header: JournalHeader,
-        width: u32,
-        height: u32,
-        tiles: &[Tile],
+        empty: Film,
         fresh: bool,
     ) -> Result<(Journal, Option<Recovered>), JournalError> {
         std::fs::create_dir_all(dir).map_err(Self::io(dir))?;
@@ -255,7 +300,7 @@ impl Journal {
             }
         }
         let recovered = if path.exists() {
-            Some(Self::recover(&path, &header, width, height, tiles)?)
+            Some(Self::recover(&path, &header, empty)?)
         } else {
             None
         };
@@ -282,49 +327,55 @@ impl Journal {
     fn recover(
         path: &Path,
         header: &JournalHeader,
-        width: u32,
-        height: u32,
-        tiles: &[Tile],
+        empty: Film,
     ) -> Result<Recovered, JournalError> {
         let shown = path.display().to_string();
         let corrupt = |message: String| JournalError::Corrupt {
             path: shown.clone(),
             message,
         };
-        let mut bytes = Vec::new();
-        File::open(path)
-            .and_then(|mut f| f.read_to_end(&mut bytes))
-            .map_err(|source| JournalError::Io {
-                path: shown.clone(),
-                source,
-            })?;
-        let mut records: Vec<(usize, u8, &[u8])> = Vec::new();
-        let mut offset = 0usize;
+        let io = |source| JournalError::Io {
+            path: shown.clone(),
+            source,
+        };
+        let file = File::open(path).map_err(io)?;
+        let size = file.metadata().map_err(io)?.len();
+        let mut reader = std::io::BufReader::with_capacity(1 << 20, file);
+        let tiles = empty.tiles();
+        let mut film = empty.clone();
+        let mut covered: HashMap<BatchId, u32> = HashMap::new();
+        let mut records = 0usize;
+        let mut offset = 0u64;
         let mut warning = None;
-        while offset < bytes.len() {
-            let rest = &bytes[offset..];
+        let mut payload = Vec::new();
+        let mut sums = Vec::new();
+        while offset < size {
             let torn = |what: &str| {
                 format!(
                     "discarded a damaged final record at byte {offset} ({what}): a write cut short by a crash; its batches will be rendered again"
                 )
             };
-            if rest.len() < FRAME {
+            if size - offset < FRAME as u64 {
                 warning = Some(torn("incomplete frame"));
                 break;
             }
-            if offset == 0 && &rest[..4] == MAGIC_V1 {
-                return Err(corrupt(
-                    "written by an older tessera (journal format 1; this build reads format 2); --fresh starts over".into(),
-                ));
+            let mut head = [0u8; FRAME];
+            reader.read_exact(&mut head).map_err(io)?;
+            if offset == 0
+                && let Some((_, v)) = OLD_MAGICS.iter().find(|(m, _)| head[..4] == m[..])
+            {
+                return Err(corrupt(format!(
+                    "written by an older tessera (journal format {v}; this build reads format 3); --fresh starts over"
+                )));
             }
-            if &rest[..4] != MAGIC {
+            if &head[..4] != MAGIC {
                 return Err(corrupt(format!(
                     "byte {offset}: not a record (bad magic); the file is damaged; --fresh starts over"
                 )));
             }
-            let kind = rest[4];
-            let len = u64::from_le_bytes(rest[5..13].try_into().expect("8 bytes"));
-            if rest[13..17] != frame_check(kind, len) {
+            let kind = head[4];
+            let len = u64::from_le_bytes(head[5..13].try_into().expect("8 bytes"));
+            if head[13..17] != frame_check(kind, len) {
                 return Err(corrupt(format!(
                     "byte {offset}: damaged record header; the file is damaged; --fresh starts over"
                 )));
@@ -332,14 +383,16 @@ impl Journal {
             let total = (FRAME as u64)
                 .saturating_add(len)
                 .saturating_add(CHECK as u64);
-            if total > rest.len() as u64 {
+            if total > size - offset {
                 warning = Some(torn("incomplete record"));
                 break;
             }
-            let total = total as usize;
-            let payload = &rest[FRAME..FRAME + len as usize];
-            if rest[FRAME + len as usize..total] != checksum(kind, &[payload]) {
-                if offset + total == bytes.len() {
+            payload.resize(len as usize, 0);
+            reader.read_exact(&mut payload).map_err(io)?;
+            let mut check = [0u8; CHECK];
+            reader.read_exact(&mut check).map_err(io)?;
+            if check != checksum(kind, &[&payload]) {
+                if offset + total == size {
                     warning = Some(torn("checksum mismatch"));
                     break;
                 }
@@ -347,138 +400,99 @@ impl Journal {
                     "byte {offset}: record checksum mismatch in the middle of the journal; the file is damaged; --fresh starts over"
                 )));
             }
-            records.push((offset, kind, payload));
+            let at = offset;
             offset += total;
-        }
-        let Some(&(_, KIND_HEADER, first)) = records.first() else {
-            return Err(corrupt("no header: not a tessera journal".into()));
-        };
-        let theirs =
-            JournalHeader::decode(first).ok_or_else(|| corrupt("unreadable header".into()))?;
-        let differences = header.differences(&theirs);
-        if !differences.is_empty() {
-            return Err(JournalError::OtherJob {
-                path: shown,
-                differences,
-            });
-        }
-
-        let mut film = Film::new(width, height);
-        let mut covered: HashMap<BatchId, u32> = HashMap::new();
-        // Add a covered range; false if a snapshot already covers it.
-        let cover = |covered: &mut HashMap<BatchId, u32>,
-                     c: Coverage,
-                     at: usize|
-         -> Result<bool, JournalError> {
-            if c.batch.tile as usize >= tiles.len() || c.begin >= c.end {
-                return Err(corrupt(format!(
-                    "byte {at}: a record for a batch outside the job"
-                )));
-            }
-            match covered.get(&c.batch) {
-                Some(&end) if c.end <= end => Ok(false),
-                Some(&end) if c.begin != end => Err(corrupt(format!(
-                    "byte {at}: a record that does not continue its batch's samples"
-                ))),
-                _ => {
-                    covered.insert(c.batch, c.end);
-                    Ok(true)
+            if at == 0 {
+                if kind != KIND_HEADER {
+                    return Err(corrupt("no header: not a tessera journal".into()));
                 }
+                let theirs = JournalHeader::decode(&payload)
+                    .ok_or_else(|| corrupt("unreadable header".into()))?;
+                let differences = header.differences(&theirs);
+                if !differences.is_empty() {
+                    return Err(JournalError::OtherJob {
+                        path: shown,
+                        differences,
+                    });
+                }
+                continue;
             }
-        };
-        for &(at, kind, payload) in &records[1..] {
+            records += 1;
             match kind {
                 KIND_BATCH => {
                     if payload.len() < 16 {
                         return Err(corrupt(format!("byte {at}: short batch record")));
                     }
-                    let c = Coverage {
-                        batch: BatchId {
-                            tile: u32_at(payload, 0),
-                            pass: u32_at(payload, 4),
-                        },
-                        begin: u32_at(payload, 8),
-                        end: u32_at(payload, 12),
-                    };
-                    if cover(&mut covered, c, at)? {
+                    let c = coverage_at(&payload, 0);
+                    if cover(&mut covered, c, tiles.len())
+                        .map_err(|m| corrupt(format!("byte {at}: {m}")))?
+                    {
                         let tile = tiles[c.batch.tile as usize];
-                        let sums = decode_sums(
+                        tessera_job::sums::decode_sums_into(
                             &payload[16..],
                             tile.pixel_count(),
                             (c.end - c.begin) as u64,
+                            &mut sums,
                         )
                         .map_err(|e| corrupt(format!("byte {at}: {e}")))?;
                         film.add_tile(&tile, &sums);
                     }
                 }
-                KIND_SNAPSHOT => {
-                    let n = u64::from_le_bytes(
-                        payload
-                            .get(..8)
-                            .ok_or_else(|| corrupt(format!("byte {at}: short snapshot")))?
-                            .try_into()
-                            .expect("8"),
-                    );
-                    let pixels = film.pixels.len();
-                    let fixed = (n as usize)
-                        .checked_mul(16)
-                        .and_then(|c| c.checked_add(8 + pixels * 8));
-                    if fixed.is_none_or(|f| payload.len() < f) {
-                        return Err(corrupt(format!("byte {at}: snapshot of the wrong size")));
+                KIND_COVERAGE => {
+                    let n = payload
+                        .get(..8)
+                        .map(|b| u64::from_le_bytes(b.try_into().expect("8")))
+                        .ok_or_else(|| corrupt(format!("byte {at}: short coverage record")))?;
+                    if (n as u128) * 16 + 8 != payload.len() as u128 {
+                        return Err(corrupt(format!(
+                            "byte {at}: coverage record of the wrong size"
+                        )));
                     }
+                    // A snapshot replaces everything before it.
                     covered.clear();
+                    film = empty.clone();
                     for i in 0..n as usize {
-                        let o = 8 + i * 16;
-                        let c = Coverage {
-                            batch: BatchId {
-                                tile: u32_at(payload, o),
-                                pass: u32_at(payload, o + 4),
-                            },
-                            begin: u32_at(payload, o + 8),
-                            end: u32_at(payload, o + 12),
-                        };
-                        cover(&mut covered, c, at)?;
+                        cover(&mut covered, coverage_at(&payload, 8 + i * 16), tiles.len())
+                            .map_err(|m| corrupt(format!("byte {at}: {m}")))?;
                     }
-                    let counts_at = 8 + n as usize * 16;
-                    let sums_at = counts_at + pixels * 8;
-                    let sums = decode_sums(&payload[sums_at..], pixels, 0)
-                        .map_err(|e| corrupt(format!("byte {at}: {e}")))?;
-                    film.pixels = sums
-                        .into_iter()
-                        .enumerate()
-                        .map(|(i, p)| PixelSum {
-                            count: u64::from_le_bytes(
-                                payload[counts_at + i * 8..counts_at + i * 8 + 8]
-                                    .try_into()
-                                    .expect("8"),
-                            ),
-                            ..p
-                        })
-                        .collect();
+                }
+                KIND_TILE => {
+                    let index = payload
+                        .get(..4)
+                        .map(|_| u32_at(&payload, 0) as usize)
+                        .filter(|&i| i < tiles.len())
+                        .ok_or_else(|| corrupt(format!("byte {at}: a tile outside the job")))?;
+                    let pixels = tiles[index].pixel_count();
+                    let sums_at = 4 + pixels * 8;
+                    if payload.len() < sums_at {
+                        return Err(corrupt(format!("byte {at}: tile record of the wrong size")));
+                    }
+                    let mut tile_sums =
+                        tessera_job::sums::decode_sums(&payload[sums_at..], pixels, 0)
+                            .map_err(|e| corrupt(format!("byte {at}: {e}")))?;
+                    for (i, p) in tile_sums.iter_mut().enumerate() {
+                        let o = 4 + i * 8;
+                        p.count = u64::from_le_bytes(payload[o..o + 8].try_into().expect("8"));
+                    }
+                    film.set_tile(index, tile_sums);
                 }
                 _ => return Err(corrupt(format!("byte {at}: unknown record kind {kind}"))),
             }
         }
+        if offset == 0 {
+            return Err(corrupt("no header: not a tessera journal".into()));
+        }
         if warning.is_some() {
             // Cut the torn tail so that appends continue from a consistent file.
-            let file = OpenOptions::new()
-                .write(true)
-                .open(path)
-                .map_err(|source| JournalError::Io {
-                    path: shown.clone(),
-                    source,
-                })?;
-            file.set_len(offset as u64)
+            let file = OpenOptions::new().write(true).open(path).map_err(io)?;
+            file.set_len(offset)
                 .and_then(|_| file.sync_all())
-                .map_err(|source| JournalError::Io {
-                    path: shown.clone(),
-                    source,
-                })?;
+                .map_err(io)?;
         }
         Ok(Recovered {
             film,
             covered,
-            records: records.len() - 1,
+            records,
             warning,
         })
     }
@@ -513,13 +527,23 @@ impl Journal {
     }
 
     /// Replace the journal by a header and one snapshot of `film` with its `covered` ranges
-    /// (atomically: temporary file, fsync, rename).
+    /// (atomically: temporary file, fsync, rename), written one tile at a time.
     pub fn compact(&mut self, film: &Film, covered: &[Coverage]) -> std::io::Result<()> {
-        let mut bytes = Vec::new();
-        frame(KIND_HEADER, &self.header.encode(), &mut bytes);
-        frame(KIND_SNAPSHOT, &snapshot_payload(film, covered), &mut bytes);
         let path = Self::path(&self.dir);
-        tessera_job::exr::write_atomically(&path, |w| w.write_all(&bytes))?;
+        tessera_job::exr::write_atomically(&path, |w| {
+            let mut record = Vec::new();
+            let mut put = |kind: u8, payload: &[u8]| {
+                record.clear();
+                frame(kind, payload, &mut record);
+                w.write_all(&record)
+            };
+            put(KIND_HEADER, &self.header.encode())?;
+            put(KIND_COVERAGE, &coverage_payload(covered))?;
+            for (index, _, sums) in film.tiles_with_sums() {
+                put(KIND_TILE, &tile_payload(index, sums))?;
+            }
+            Ok(())
+        })?;
         self.file = OpenOptions::new().append(true).open(&path)?;
         Ok(())
     }
@@ -706,7 +730,6 @@ fn flush(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tessera_job::plan_tiles;
 
     fn header(seed: &str) -> JournalHeader {
         JournalHeader {
@@ -725,8 +748,8 @@ mod tests {
     #[test]
     fn records_survive_reopening_and_compaction() {
         let dir = std::env::temp_dir().join(format!("tessera-journal-{}", std::process::id()));
-        let tiles = plan_tiles(8, 4, 4);
-        let (mut j, none) = Journal::open(&dir, header("0"), 8, 4, &tiles, true).unwrap();
+        let empty = Film::new(8, 4, 4);
+        let (mut j, none) = Journal::open(&dir, header("0"), empty.clone(), true).unwrap();
         assert!(none.is_none());
         let c0 = Coverage {
             batch: BatchId { tile: 0, pass: 0 },
@@ -740,21 +763,21 @@ mod tests {
         };
         j.append(&[(c0, sums(16, 1.0, 2))]).unwrap();
         drop(j);
-        let (mut j, r) = Journal::open(&dir, header("0"), 8, 4, &tiles, false).unwrap();
+        let (mut j, r) = Journal::open(&dir, header("0"), empty.clone(), false).unwrap();
         let r = r.unwrap();
         assert_eq!(r.covered.get(&c0.batch), Some(&2));
-        assert_eq!(r.film.pixels[0].count, 2);
+        assert_eq!(r.film.pixel(0, 0).count, 2);
         j.compact(&r.film, &[c0]).unwrap();
         j.append(&[(c1, sums(16, 3.0, 2))]).unwrap();
         drop(j);
-        let (_, r) = Journal::open(&dir, header("0"), 8, 4, &tiles, false).unwrap();
+        let (_, r) = Journal::open(&dir, header("0"), empty.clone(), false).unwrap();
         let r = r.unwrap();
         assert_eq!(r.covered.len(), 2);
-        assert_eq!(r.film.pixels[4].mean(), [3.0; 3]);
-        assert_eq!(r.film.pixels[0].mean(), [1.0; 3]);
+        assert_eq!(r.film.pixel(4, 0).mean(), [3.0; 3]);
+        assert_eq!(r.film.pixel(0, 0).mean(), [1.0; 3]);
 
         // Another job's settings: refused, naming what changed.
-        let e = Journal::open(&dir, header("1"), 8, 4, &tiles, false)
+        let e = Journal::open(&dir, header("1"), empty.clone(), false)
             .err()
             .unwrap();
         assert!(e.to_string().contains("seed: 0 (journal) → 1 (now)"), "{e}");
@@ -763,7 +786,7 @@ mod tests {
         let path = dir.join(JOURNAL_FILE);
         let good = std::fs::read(&path).unwrap();
         std::fs::write(&path, &good[..good.len() - 5]).unwrap();
-        let (_, r) = Journal::open(&dir, header("0"), 8, 4, &tiles, false).unwrap();
+        let (_, r) = Journal::open(&dir, header("0"), empty.clone(), false).unwrap();
         let r = r.unwrap();
         assert!(r.warning.is_some());
         assert_eq!(
@@ -774,7 +797,7 @@ mod tests {
         let mut flipped = good.clone();
         flipped[60] ^= 0x10; // inside the snapshot, which another record follows
         std::fs::write(&path, &flipped).unwrap();
-        let e = Journal::open(&dir, header("0"), 8, 4, &tiles, false)
+        let e = Journal::open(&dir, header("0"), empty.clone(), false)
             .err()
             .unwrap();
         assert!(matches!(e, JournalError::Corrupt { .. }), "{e}");
@@ -784,7 +807,7 @@ mod tests {
         // its magic and kind.
         flipped[FRAME + 13 + CHECK + 6] ^= 0x40;
         std::fs::write(&path, &flipped).unwrap();
-        let e = Journal::open(&dir, header("0"), 8, 4, &tiles, false)
+        let e = Journal::open(&dir, header("0"), empty.clone(), false)
             .err()
             .unwrap();
         assert!(matches!(e, JournalError::Corrupt { .. }), "{e}");
@@ -795,8 +818,9 @@ mod tests {
     fn the_writer_groups_commits_and_keeps_every_record_and_the_order() {
         let dir = std::env::temp_dir().join(format!("tessera-writer-{}", std::process::id()));
         // 64 tiles of one pixel, 3 passes of one sample.
-        let tiles = plan_tiles(8, 8, 1);
-        let (j, _) = Journal::open(&dir, header("0"), 8, 8, &tiles, true).unwrap();
+        let empty = Film::new(8, 8, 1);
+        let tiles = empty.tiles();
+        let (j, _) = Journal::open(&dir, header("0"), empty.clone(), true).unwrap();
         let writer = JournalWriter::start(j);
         let rt = tokio::runtime::Builder::new_current_thread()
             .build()
@@ -820,14 +844,16 @@ mod tests {
                 w.await.unwrap().unwrap();
             }
             // Records queued before a compaction are in its snapshot; later ones follow it.
-            let mut film = Film::new(8, 8);
+            let mut film = empty.clone();
             let mut p = PixelSum::default();
             p.add_sample(glam::Vec3A::splat(1.0));
-            film.pixels.fill(p);
+            for t in &tiles {
+                film.add_tile(t, &[p]);
+            }
             let before = writer.queue_append(coverage(5, 1), sums(1, 1.0, 1));
             let mut covered: Vec<Coverage> = (0..64).map(|t| coverage(t, 0)).collect();
             covered.push(coverage(5, 1));
-            film.pixels[5].merge(&p);
+            film.add_tile(&tiles[5], &[p]);
             let compacted = writer.queue_compact(film, covered);
             let after = writer.queue_append(coverage(6, 1), sums(1, 1.0, 1));
             before.await.unwrap().unwrap();
@@ -835,7 +861,7 @@ mod tests {
             after.await.unwrap().unwrap();
         });
         drop(writer);
-        let (_, r) = Journal::open(&dir, header("0"), 8, 8, &tiles, false).unwrap();
+        let (_, r) = Journal::open(&dir, header("0"), empty.clone(), false).unwrap();
         let r = r.unwrap();
         assert_eq!(
             r.covered.len(),
@@ -844,9 +870,9 @@ mod tests {
         );
         assert_eq!(r.covered.get(&BatchId { tile: 5, pass: 1 }), Some(&2));
         assert_eq!(r.covered.get(&BatchId { tile: 6, pass: 1 }), Some(&2));
-        assert_eq!(r.film.pixels[5].count, 2);
-        assert_eq!(r.film.pixels[6].count, 2);
-        assert_eq!(r.film.pixels[7].count, 1);
+        assert_eq!(r.film.pixel(5, 0).count, 2);
+        assert_eq!(r.film.pixel(6, 0).count, 2);
+        assert_eq!(r.film.pixel(7, 0).count, 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -190,19 +190,13 @@ fn resume(
     plan: &mut Plan,
     events: &Events,
 ) -> Result<(Option<Journal>, Film, HashSet<BatchId>), CoordinatorError> {
-    let mut film = Film::new(config.width, config.height);
+    let mut film = Film::new(config.width, config.height, config.tile_size);
     let mut merged = HashSet::new();
     let Some(dir) = &config.state_dir else {
         return Ok((None, film, merged));
     };
-    let (journal, recovered) = Journal::open(
-        dir,
-        JournalHeader::from(spec),
-        config.width,
-        config.height,
-        &plan.tiles,
-        config.fresh,
-    )?;
+    let (journal, recovered) =
+        Journal::open(dir, JournalHeader::from(spec), film.clone(), config.fresh)?;
     if let Some(r) = recovered {
         if let Some(w) = &r.warning {
             events(Event::JournalRepaired {
@@ -235,6 +229,9 @@ fn resume(
 }
 
 /// Write the current image and compact the journal to one snapshot (both atomic).
+///
+/// The film is not copied under the lock: its clone shares every tile's sums, and a merge
+/// during the writes copies only the tile it changes (see [`Film`]).
 async fn checkpoint(
     state: &Mutex<JobState>,
     journal: Option<&JournalWriter>,

@@ -60,42 +60,28 @@ pub fn write_atomically(
 }
 
 /// Write the film's means, variance of the mean and sample counts to `path`, atomically.
+///
+/// Streamed: each block of lines is computed from the film's sums as the encoder reaches it,
+/// so writing holds no image-sized buffer besides the film itself.
 pub fn write_film(path: &Path, film: &Film) -> std::result::Result<(), ExrError> {
     let shown = path.display().to_string();
     let (w, h) = (film.width as usize, film.height as usize);
-    let n = w * h;
-    let mut mean = [
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-    ];
-    let mut var = [
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-    ];
-    let mut count = Vec::with_capacity(n);
-    for p in &film.pixels {
-        let m = p.mean();
-        let v = p.variance_of_mean();
-        for c in 0..3 {
+    let channels = SpecificChannels::build()
+        .with_channel("R")
+        .with_channel("G")
+        .with_channel("B")
+        .with_channel("variance.R")
+        .with_channel("variance.G")
+        .with_channel("variance.B")
+        .with_channel("samples")
+        .with_pixel_fn(|at: Vec2<usize>| {
+            let p = film.pixel(at.x() as u32, at.y() as u32);
             // Means of finite samples are finite; the f32 cast could overflow only past 3e38.
-            mean[c].push((m[c] as f32).min(f32::MAX));
-            var[c].push((v[c] as f32).min(f32::MAX));
-        }
-        count.push(p.count.min(u32::MAX as u64) as u32);
-    }
-    let [r, g, b] = mean;
-    let [vr, vg, vb] = var;
-    let channels = AnyChannels::sort(SmallVec::from_vec(vec![
-        AnyChannel::new("R", FlatSamples::F32(r)),
-        AnyChannel::new("G", FlatSamples::F32(g)),
-        AnyChannel::new("B", FlatSamples::F32(b)),
-        AnyChannel::new("variance.R", FlatSamples::F32(vr)),
-        AnyChannel::new("variance.G", FlatSamples::F32(vg)),
-        AnyChannel::new("variance.B", FlatSamples::F32(vb)),
-        AnyChannel::new("samples", FlatSamples::U32(count)),
-    ]));
+            let m = p.mean().map(|v| (v as f32).min(f32::MAX));
+            let v = p.variance_of_mean().map(|v| (v as f32).min(f32::MAX));
+            let count = p.count.min(u32::MAX as u64) as u32;
+            (m[0], m[1], m[2], v[0], v[1], v[2], count)
+        });
     let layer = Layer::new(
         (w, h),
         LayerAttributes::default(),
@@ -192,19 +178,27 @@ mod tests {
     fn film_round_trips_and_leaves_no_temporary_file() {
         let dir = std::env::temp_dir().join(format!("tessera-exr-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let mut film = Film::new(3, 2);
-        for (i, p) in film.pixels.iter_mut().enumerate() {
+        let mut film = Film::new(3, 2, 2);
+        let mut sums = vec![PixelSum::default(); 6];
+        for (i, p) in sums.iter_mut().enumerate() {
             for k in 0..4 {
                 p.add_sample(glam::Vec3A::new(i as f32, k as f32, 0.25));
             }
         }
+        let whole = crate::film::Tile {
+            x: 0,
+            y: 0,
+            width: 3,
+            height: 2,
+        };
+        film.add_tile(&whole, &sums);
         let path = dir.join("out.exr");
         write_film(&path, &film).unwrap();
         let back = read_rgb(&path).unwrap();
         assert_eq!((back.width, back.height), (3, 2));
         assert_eq!(back.rgb[4], [4.0, 1.5, 0.25]);
         assert_eq!(back.samples.as_deref(), Some(&[4u32; 6][..]));
-        let v = PixelSum { ..film.pixels[0] }.variance_of_mean();
+        let v = film.pixel(0, 0).variance_of_mean();
         assert_eq!(back.variance.unwrap()[0][1], v[1] as f32);
         let leftovers: Vec<_> = std::fs::read_dir(&dir)
             .unwrap()

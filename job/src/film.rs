@@ -6,6 +6,8 @@
 //! pixel's samples anywhere and still produce a bit-identical image. A pixel's value is
 //! `sum / count`, divided only when the image is written.
 
+use std::sync::Arc;
+
 use glam::Vec3A;
 
 /// Fractional bits of the radiance sums: radiance down to 2⁻⁶⁴ ≈ 5e-20 is exact, and a pixel's
@@ -41,32 +43,46 @@ fn from_fixed(v: u128, frac_bits: i32) -> f64 {
 }
 
 /// The sums of one pixel's samples: Σ L, Σ L² (per channel) and the number of samples.
+///
+/// Packed to 8-byte alignment: 104 bytes, where u128's own 16-byte alignment would pad it to
+/// 112. A film at the pixel limit (8192 × 4096) holds 3.5 GB of these; the padding would be
+/// 270 MB more. Fields are read and written by value (never borrowed), as packing requires.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(C, packed(8))]
 pub struct PixelSum {
     pub sum: [u128; 3],
     pub sum_sq: [u128; 3],
     pub count: u64,
 }
 
+/// Bytes of one pixel's sums in memory.
+pub const PIXEL_SUM_BYTES: usize = std::mem::size_of::<PixelSum>();
+const _: () = assert!(PIXEL_SUM_BYTES == 104);
+
 impl PixelSum {
     /// Add one sample's radiance (finite, ≥ 0 in every channel).
     #[inline]
     pub fn add_sample(&mut self, l: Vec3A) {
+        let (mut sum, mut sum_sq) = (self.sum, self.sum_sq);
         for c in 0..3 {
             let x = l[c] as f64;
-            self.sum[c] = self.sum[c].saturating_add(to_fixed(x, SUM_FRAC_BITS));
-            self.sum_sq[c] = self.sum_sq[c].saturating_add(to_fixed(x * x, SQ_FRAC_BITS));
+            sum[c] = sum[c].saturating_add(to_fixed(x, SUM_FRAC_BITS));
+            sum_sq[c] = sum_sq[c].saturating_add(to_fixed(x * x, SQ_FRAC_BITS));
         }
+        (self.sum, self.sum_sq) = (sum, sum_sq);
         self.count += 1;
     }
 
     /// Add another set of sums of the same pixel (an exact, order-independent operation).
     #[inline]
     pub fn merge(&mut self, o: &PixelSum) {
+        let (mut sum, mut sum_sq) = (self.sum, self.sum_sq);
+        let (o_sum, o_sum_sq) = (o.sum, o.sum_sq);
         for c in 0..3 {
-            self.sum[c] = self.sum[c].saturating_add(o.sum[c]);
-            self.sum_sq[c] = self.sum_sq[c].saturating_add(o.sum_sq[c]);
+            sum[c] = sum[c].saturating_add(o_sum[c]);
+            sum_sq[c] = sum_sq[c].saturating_add(o_sum_sq[c]);
         }
+        (self.sum, self.sum_sq) = (sum, sum_sq);
         self.count += o.count;
     }
 
@@ -87,9 +103,10 @@ impl PixelSum {
         }
         let n = self.count as f64;
         let mean = self.mean();
+        let sum_sq = self.sum_sq;
         let mut v = [0.0; 3];
         for c in 0..3 {
-            let sq = from_fixed(self.sum_sq[c], SQ_FRAC_BITS);
+            let sq = from_fixed(sum_sq[c], SQ_FRAC_BITS);
             let s2 = ((sq - n * mean[c] * mean[c]) / (n - 1.0)).max(0.0);
             v[c] = s2 / n;
         }
@@ -130,46 +147,167 @@ pub fn plan_tiles(width: u32, height: u32, size: u32) -> Vec<Tile> {
     tiles
 }
 
-/// The whole image's sums.
-#[derive(Clone, Debug, PartialEq, Eq)]
+/// The whole image's sums, kept per tile of a fixed size (the job's tiles, row-major): a tile
+/// no sample has reached yet costs nothing, and each tile's sums are shared copy-on-write, so
+/// [`Film::clone`] is a snapshot that copies only pointers; a merge afterwards copies the one
+/// tile it changes, and only while a snapshot still holds it.
+#[derive(Clone, Debug)]
 pub struct Film {
     pub width: u32,
     pub height: u32,
-    pub pixels: Vec<PixelSum>,
+    tile: u32,
+    columns: u32,
+    blocks: Vec<Option<Arc<[PixelSum]>>>,
 }
 
 impl Film {
-    pub fn new(width: u32, height: u32) -> Film {
+    /// An empty film of `width × height` pixels kept in tiles of `tile × tile` (the job's tile
+    /// size, so that each merged batch lands in one block).
+    pub fn new(width: u32, height: u32, tile: u32) -> Film {
+        let tile = tile.max(1);
+        let columns = width.div_ceil(tile);
+        let rows = height.div_ceil(tile);
         Film {
             width,
             height,
-            pixels: vec![PixelSum::default(); width as usize * height as usize],
+            tile,
+            columns,
+            blocks: vec![None; columns as usize * rows as usize],
         }
     }
 
-    /// Merge a tile's sums (row-major within the tile).
+    /// The film's tiles, row-major: block `i` of the film is tile `i` of this list.
+    pub fn tiles(&self) -> Vec<Tile> {
+        plan_tiles(self.width, self.height, self.tile)
+    }
+
+    fn block_tile(&self, index: usize) -> Tile {
+        let (bx, by) = (index as u32 % self.columns, index as u32 / self.columns);
+        let (x, y) = (bx * self.tile, by * self.tile);
+        Tile {
+            x,
+            y,
+            width: self.tile.min(self.width - x),
+            height: self.tile.min(self.height - y),
+        }
+    }
+
+    /// The block holding tile `index`, allocated (zero) on first use, copied first if a
+    /// snapshot still shares it.
+    fn block_mut(&mut self, index: usize) -> &mut [PixelSum] {
+        let pixels = self.block_tile(index).pixel_count();
+        let block =
+            self.blocks[index].get_or_insert_with(|| vec![PixelSum::default(); pixels].into());
+        Arc::make_mut(block)
+    }
+
+    /// Merge a tile's sums (row-major within the tile). A tile of the film's own grid merges
+    /// into its block directly; any other rectangle pixel by pixel.
     pub fn add_tile(&mut self, tile: &Tile, sums: &[PixelSum]) {
         debug_assert_eq!(sums.len(), tile.pixel_count());
+        if tile.x.is_multiple_of(self.tile) && tile.y.is_multiple_of(self.tile) {
+            let index = (tile.y / self.tile * self.columns + tile.x / self.tile) as usize;
+            if index < self.blocks.len() && self.block_tile(index) == *tile {
+                for (dst, s) in self.block_mut(index).iter_mut().zip(sums) {
+                    dst.merge(s);
+                }
+                return;
+            }
+        }
         for ty in 0..tile.height {
-            let row = ((tile.y + ty) * self.width + tile.x) as usize;
-            let src = &sums[(ty * tile.width) as usize..][..tile.width as usize];
-            for (dst, s) in self.pixels[row..row + tile.width as usize]
-                .iter_mut()
-                .zip(src)
-            {
-                dst.merge(s);
+            for tx in 0..tile.width {
+                let (x, y) = (tile.x + tx, tile.y + ty);
+                let (index, at) = self.locate(x, y);
+                self.block_mut(index)[at].merge(&sums[(ty * tile.width + tx) as usize]);
             }
         }
     }
 
+    /// Replace tile `index`'s sums (counts included) by `sums`, as read back from a snapshot.
+    pub fn set_tile(&mut self, index: usize, sums: Vec<PixelSum>) {
+        debug_assert_eq!(sums.len(), self.block_tile(index).pixel_count());
+        self.blocks[index] = Some(sums.into());
+    }
+
+    /// The block and the position in it of pixel `(x, y)`.
+    fn locate(&self, x: u32, y: u32) -> (usize, usize) {
+        let (bx, by) = (x / self.tile, y / self.tile);
+        let index = (by * self.columns + bx) as usize;
+        let width = self.tile.min(self.width - bx * self.tile);
+        (
+            index,
+            ((y - by * self.tile) * width + (x - bx * self.tile)) as usize,
+        )
+    }
+
+    /// Pixel `(x, y)`'s sums (zero where no sample has landed).
+    pub fn pixel(&self, x: u32, y: u32) -> PixelSum {
+        let (index, at) = self.locate(x, y);
+        self.blocks[index]
+            .as_ref()
+            .map_or_else(PixelSum::default, |b| b[at])
+    }
+
+    /// Pixel `i`'s sums, counting row-major (`i = y · width + x`).
+    pub fn pixel_at(&self, i: usize) -> PixelSum {
+        self.pixel(
+            (i % self.width as usize) as u32,
+            (i / self.width as usize) as u32,
+        )
+    }
+
+    /// The number of pixels.
+    pub fn pixel_count(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
+    /// Every pixel's sums, row-major, in one vector (for tools and tests; the film itself never
+    /// holds them so).
+    pub fn row_major(&self) -> Vec<PixelSum> {
+        self.pixels().collect()
+    }
+
+    /// Every pixel's sums, row-major.
+    pub fn pixels(&self) -> impl Iterator<Item = PixelSum> + '_ {
+        (0..self.height).flat_map(move |y| (0..self.width).map(move |x| self.pixel(x, y)))
+    }
+
+    /// The tiles that hold sums: index, rectangle, sums (row-major within the tile).
+    pub fn tiles_with_sums(&self) -> impl Iterator<Item = (usize, Tile, &[PixelSum])> + '_ {
+        self.blocks
+            .iter()
+            .enumerate()
+            .filter_map(|(i, b)| b.as_deref().map(|b| (i, self.block_tile(i), b)))
+    }
+
+    /// The number of samples over all pixels.
+    pub fn samples(&self) -> u64 {
+        self.tiles_with_sums()
+            .flat_map(|(_, _, b)| b.iter().map(|p| p.count))
+            .sum()
+    }
+
+    /// Bytes of sums held (the tiles that samples have reached).
+    pub fn bytes_held(&self) -> usize {
+        self.tiles_with_sums()
+            .map(|(_, _, b)| b.len() * PIXEL_SUM_BYTES)
+            .sum()
+    }
+
     /// Per-pixel means as f32 RGB, row-major.
     pub fn means(&self) -> Vec<[f32; 3]> {
-        self.pixels
-            .iter()
-            .map(|p| p.mean().map(|v| v as f32))
-            .collect()
+        self.pixels().map(|p| p.mean().map(|v| v as f32)).collect()
     }
 }
+
+impl PartialEq for Film {
+    /// Same size and the same sums in every pixel (a tile never reached equals one of zeros).
+    fn eq(&self, other: &Film) -> bool {
+        self.width == other.width && self.height == other.height && self.pixels().eq(other.pixels())
+    }
+}
+
+impl Eq for Film {}
 
 #[cfg(test)]
 mod tests {
@@ -188,6 +326,58 @@ mod tests {
             }
             assert!(covered.iter().all(|&c| c == 1), "{w}x{h} tile {s}");
         }
+    }
+
+    fn sample_sum(seed: u32) -> PixelSum {
+        let mut p = PixelSum::default();
+        p.add_sample(Vec3A::new(seed as f32, 0.5, 1.0 / (1.0 + seed as f32)));
+        p
+    }
+
+    #[test]
+    fn a_tiled_film_merges_any_rectangle_like_a_plain_grid() {
+        let (w, h) = (37u32, 21u32);
+        let mut film = Film::new(w, h, 8);
+        let mut plain = vec![PixelSum::default(); (w * h) as usize];
+        // The film's own tiles, then rectangles across tile borders.
+        let mut rects = plan_tiles(w, h, 8);
+        rects.extend(plan_tiles(w, h, 5));
+        rects.push(Tile {
+            x: 3,
+            y: 19,
+            width: 34,
+            height: 2,
+        });
+        for (k, r) in rects.iter().enumerate() {
+            let sums: Vec<PixelSum> = (0..r.pixel_count())
+                .map(|i| sample_sum(k as u32 * 1000 + i as u32))
+                .collect();
+            film.add_tile(r, &sums);
+            for ty in 0..r.height {
+                for tx in 0..r.width {
+                    plain[((r.y + ty) * w + r.x + tx) as usize]
+                        .merge(&sums[(ty * r.width + tx) as usize]);
+                }
+            }
+        }
+        assert!(film.pixels().eq(plain.iter().copied()));
+        assert_eq!(film.samples(), plain.iter().map(|p| p.count).sum::<u64>());
+    }
+
+    #[test]
+    fn tiles_without_samples_cost_nothing_and_a_clone_is_a_snapshot() {
+        let mut film = Film::new(8192, 4096, 32);
+        assert_eq!(film.bytes_held(), 0);
+        let tile = film.tiles()[5];
+        let sums = vec![sample_sum(1); tile.pixel_count()];
+        film.add_tile(&tile, &sums);
+        assert_eq!(film.bytes_held(), 32 * 32 * PIXEL_SUM_BYTES);
+        let snapshot = film.clone();
+        film.add_tile(&tile, &sums);
+        assert_eq!(snapshot.pixel(tile.x, tile.y).count, 1);
+        assert_eq!(film.pixel(tile.x, tile.y).count, 2);
+        assert_eq!(film.pixel(0, 0), PixelSum::default());
+        assert_ne!(film, snapshot);
     }
 
     #[test]

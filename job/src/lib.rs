@@ -19,7 +19,7 @@ pub mod stats;
 pub mod sums;
 
 pub use bundle::Bundle;
-pub use film::{Film, PixelSum, Tile, plan_tiles};
+pub use film::{Film, PIXEL_SUM_BYTES, PixelSum, Tile, plan_tiles};
 pub use identity::{ESTIMATOR_VERSION, JobSpec};
 pub use plan::{BatchId, DEFAULT_BATCH_SPP, DEFAULT_TILE, Plan, WorkItem};
 pub use settings::{LightSamplerKind, RenderSettings, SamplerKind};

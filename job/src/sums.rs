@@ -67,7 +67,8 @@ fn take(bytes: &[u8], at: &mut usize) -> Option<u128> {
 pub fn encode_sums(sums: &[PixelSum]) -> Vec<u8> {
     let mut out = Vec::with_capacity(sums.len() * MAX_BYTES_PER_PIXEL / 2);
     for p in sums {
-        for v in p.sum.iter().chain(&p.sum_sq) {
+        let (sum, sum_sq) = (p.sum, p.sum_sq);
+        for v in sum.iter().chain(&sum_sq) {
             put(*v, &mut out);
         }
     }

@@ -141,7 +141,7 @@ pub fn render_film_with(
             (sums, stats)
         })
         .collect();
-    let mut film = Film::new(scene.width, scene.height);
+    let mut film = Film::new(scene.width, scene.height, tile_size);
     let mut stats = PathStats::default();
     for (tile, (sums, s)) in tiles.iter().zip(&results) {
         film.add_tile(tile, sums);

@@ -67,7 +67,7 @@ pub fn render(scene: &Scene, settings: &RenderSettings) -> Film {
 }
 
 pub fn assert_all_finite(film: &Film) {
-    for (i, p) in film.pixels.iter().enumerate() {
+    for (i, p) in film.row_major().iter().enumerate() {
         let m = p.mean();
         let v = p.variance_of_mean();
         assert!(
@@ -98,7 +98,7 @@ pub fn furnace(dir: &TempDir, rho: f32, le: f32) -> PathBuf {
 /// `(a − b) / sqrt(var_a + var_b)` per pixel and channel, skipping zero-variance entries.
 pub fn max_abs_z(a: &Film, b: &Film) -> f64 {
     let mut worst = 0.0f64;
-    for (pa, pb) in a.pixels.iter().zip(&b.pixels) {
+    for (pa, pb) in a.row_major().iter().zip(&b.row_major()) {
         let (ma, mb, va, vb) = (
             pa.mean(),
             pb.mean(),
@@ -122,10 +122,10 @@ pub fn max_abs_z(a: &Film, b: &Film) -> f64 {
 
 /// Image mean per channel and its standard error (pixels are independent estimates).
 pub fn image_mean(film: &Film) -> ([f64; 3], [f64; 3]) {
-    let n = film.pixels.len() as f64;
+    let n = film.pixel_count() as f64;
     let mut mean = [0.0; 3];
     let mut var = [0.0; 3];
-    for p in &film.pixels {
+    for p in &film.row_major() {
         let (m, v) = (p.mean(), p.variance_of_mean());
         for c in 0..3 {
             mean[c] += m[c] / n;
