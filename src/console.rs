@@ -242,6 +242,19 @@ pub fn log_worker_event(e: &tessera_worker::Event) {
         W::Reconnected { coordinator } => {
             emit!(warn, kind, { coordinator = %coordinator, }, "{e}")
         }
+        W::BundleFetched {
+            bytes,
+            chunks,
+            fetched_chunks,
+            fetched_bytes,
+            seconds,
+        } => emit!(warn, kind, {
+            bytes = *bytes,
+            chunks = *chunks as u64,
+            fetched_chunks = *fetched_chunks as u64,
+            fetched_bytes = *fetched_bytes,
+            seconds = *seconds,
+        }, "{e}"),
         W::SceneLoaded {
             name,
             triangles,

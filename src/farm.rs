@@ -111,6 +111,11 @@ pub struct CoordinatorArgs {
     /// TLS private key (PEM).
     #[arg(long, requires = "tls_cert")]
     tls_key: Option<PathBuf>,
+    /// Size of the chunks the scene bundle is served in (bytes). Workers cache chunks by hash,
+    /// so a bundle that changes in one file is fetched again only in that file's chunks.
+    #[arg(long, default_value_t = tessera_job::bundle::DEFAULT_CHUNK_BYTES as u32,
+          value_parser = clap::value_parser!(u32).range(1..=(64 << 20)))]
+    chunk_bytes: u32,
 }
 
 #[derive(Args)]
@@ -131,6 +136,34 @@ pub struct WorkerArgs {
     /// https:// URL).
     #[arg(long)]
     ca: Option<PathBuf>,
+    /// Folder of the disk cache of scene-bundle chunks, kept across jobs and restarts (worker
+    /// processes of one host may share it). Default: `$TESSERA_CACHE`, else
+    /// `$XDG_CACHE_HOME/tessera`, else `~/.cache/tessera`.
+    #[arg(long, conflicts_with = "no_cache")]
+    cache: Option<PathBuf>,
+    /// The most megabytes the cache keeps (the chunks used longest ago go first; those of the
+    /// scene in use are kept even past it).
+    #[arg(long, default_value_t = 10_240)]
+    cache_max_mb: u64,
+    /// Keep no cache: fetch every scene whole, into memory.
+    #[arg(long)]
+    no_cache: bool,
+    /// Fetch the job's scene bundle into the cache, then leave (warm a host's cache before a
+    /// big job).
+    #[arg(long, conflicts_with = "no_cache")]
+    prefetch: bool,
+}
+
+/// The worker's cache folder when none is given.
+fn default_cache_dir() -> Option<PathBuf> {
+    let var = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    var("TESSERA_CACHE")
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("tessera")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache").join("tessera")))
 }
 
 /// The token of a coordinator listening beyond loopback with none given: the one kept in its
@@ -261,7 +294,8 @@ pub fn render_embedded(
         let hash = bundle.content_hash();
         let (state_dir, fresh, checkpoint) = state.apply(&output);
         let config = JobConfig {
-            bundle,
+            bundle: Arc::new(bundle),
+            chunk_bytes: tessera_job::bundle::DEFAULT_CHUNK_BYTES,
             width: scene.width,
             height: scene.height,
             settings,
@@ -292,6 +326,8 @@ pub fn render_embedded(
                 preloaded: Some((hash, scene)),
                 token: None,
                 ca: None,
+                cache: None,
+                prefetch_only: false,
             },
             worker_interrupts,
         ));
@@ -342,7 +378,8 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
             _ => None,
         };
         let config = JobConfig {
-            bundle,
+            bundle: Arc::new(bundle),
+            chunk_bytes: args.chunk_bytes as usize,
             width: scene.width,
             height: scene.height,
             settings,
@@ -373,6 +410,20 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
         || std::thread::available_parallelism().map_or(1, |n| n.get()),
         |n| n as usize,
     );
+    let cache = if args.no_cache {
+        None
+    } else {
+        let dir = args.cache.clone().or_else(default_cache_dir).context(
+            "no cache folder: pass --cache DIR (or --no-cache), or set TESSERA_CACHE or HOME",
+        )?;
+        Some(
+            tessera_worker::cache::ChunkCache::open(
+                &dir,
+                args.cache_max_mb.saturating_mul(1 << 20),
+            )
+            .map_err(anyhow::Error::msg)?,
+        )
+    };
     let rt = runtime()?;
     let summary = rt.block_on(async {
         let config = WorkerConfig {
@@ -388,12 +439,15 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
                 }
                 None => None,
             },
+            cache,
+            prefetch_only: args.prefetch,
         };
         Ok::<_, anyhow::Error>(tessera_worker::run(config, interrupts()).await?)
     })?;
     let why = match summary.reason {
         StopReason::JobDone => "the job is complete",
         StopReason::Interrupted => "interrupted",
+        StopReason::Prefetched => "the scene is in the cache",
     };
     let busy = 100.0 * summary.busy(threads);
     emit!(false, "worker.done", {

@@ -246,7 +246,7 @@ impl tonic::codec::Codec for RawCodec {
 
 const PATHS: [&str; 6] = [
     "/tessera.v1.Coordinator/Join",
-    "/tessera.v1.Coordinator/FetchBundle",
+    "/tessera.v1.Coordinator/FetchManifest",
     "/tessera.v1.Coordinator/Lease",
     "/tessera.v1.Coordinator/Heartbeat",
     "/tessera.v1.Coordinator/Submit",
@@ -303,7 +303,8 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
             spp: 4,
             ..description.settings
         },
-        bundle,
+        bundle: std::sync::Arc::new(bundle),
+        chunk_bytes: 64,
         tile_size: 16,
         batch_spp: 2,
         output: dir.path().join("fuzz.exr"),
@@ -366,7 +367,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
             (0, join.encode_to_vec()),
             (
                 1,
-                FetchBundleRequest {
+                FetchManifestRequest {
                     worker_id: ids[0].clone(),
                     bundle_hash: vec![1; 32],
                 }

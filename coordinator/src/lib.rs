@@ -6,6 +6,7 @@
 //! or `shutdown` resolves. What happens is published as typed [`Event`]s. `main` only parses
 //! arguments, sets up logging and passes Ctrl-C as `shutdown`.
 
+mod bundles;
 pub mod events;
 pub mod job;
 pub mod journal;
@@ -35,7 +36,10 @@ const DONE_GRACE: Duration = Duration::from_secs(3);
 /// One job: what to render and where the image goes.
 #[derive(Clone, Debug)]
 pub struct JobConfig {
-    pub bundle: Bundle,
+    /// The scene bundle (shared: the service serves it without a copy).
+    pub bundle: Arc<Bundle>,
+    /// The size of the chunks the bundle is served in ([`tessera_job::bundle::DEFAULT_CHUNK_BYTES`]).
+    pub chunk_bytes: usize,
     pub width: u32,
     pub height: u32,
     pub settings: RenderSettings,
@@ -355,7 +359,10 @@ impl Coordinator {
             + (1 << 20);
         let service = service::CoordinatorService {
             state: state.clone(),
-            bundle: Arc::new(config.bundle.clone()),
+            bundle: Arc::new(bundles::BundleServer::new(
+                config.bundle.clone(),
+                config.chunk_bytes,
+            )),
             bundle_hash,
             job,
             events: events.clone(),
@@ -365,7 +372,7 @@ impl Coordinator {
         };
         let server = CoordinatorServer::new(service)
             .max_decoding_message_size(max_message)
-            .max_encoding_message_size(config.bundle.size() + (1 << 20));
+            .max_encoding_message_size(config.chunk_bytes.max(1) + (1 << 20));
         let tokens = TokenCheck::new(config.token.as_deref());
         let auth_events = events.clone();
         let server = tonic::service::interceptor::InterceptedService::new(

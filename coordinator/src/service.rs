@@ -5,15 +5,16 @@
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use tessera_job::{BatchId, Bundle, ESTIMATOR_VERSION, PathStats};
+use tessera_job::{BatchId, ESTIMATOR_VERSION, PathStats};
 use tessera_proto::coordinator_server::Coordinator;
 use tessera_proto::{
-    FetchBundleReply, FetchBundleRequest, HeartbeatReply, HeartbeatRequest, Job, JoinReply,
-    JoinRequest, LeaseReply, LeaseRequest, LeaveReply, LeaveRequest, PROTOCOL_VERSION, SubmitReply,
-    SubmitRequest,
+    BundleManifest, FetchChunksRequest, FetchManifestRequest, HeartbeatReply, HeartbeatRequest,
+    Job, JoinReply, JoinRequest, LeaseReply, LeaseRequest, LeaveReply, LeaveRequest,
+    PROTOCOL_VERSION, SubmitReply, SubmitRequest,
 };
 use tonic::{Request, Response, Status};
 
+use crate::bundles::BundleServer;
 use crate::events::{Event, Events};
 use crate::job::{JobState, RequestError, SubmitOutcome};
 use crate::journal::{Coverage, JournalWriter};
@@ -23,7 +24,7 @@ pub const RETRY_AFTER_MS: u32 = 200;
 
 pub struct CoordinatorService {
     pub(crate) state: Arc<Mutex<JobState>>,
-    pub(crate) bundle: Arc<Bundle>,
+    pub(crate) bundle: Arc<BundleServer>,
     pub(crate) bundle_hash: [u8; 32],
     pub(crate) job: Job,
     pub(crate) events: Events,
@@ -42,6 +43,29 @@ fn peer<T>(r: &Request<T>) -> String {
 }
 
 impl CoordinatorService {
+    /// A bundle request counts as the worker's heartbeat; only the job's bundle is served.
+    fn check_bundle_request(
+        &self,
+        worker_id: &str,
+        bundle_hash: &[u8],
+        address: &str,
+    ) -> Result<(), Status> {
+        {
+            let mut state = self.state.lock().expect("state lock");
+            state
+                .heartbeat(worker_id, Instant::now())
+                .map_err(|e| self.status(e, address))?;
+        }
+        if bundle_hash != self.bundle_hash {
+            (self.events)(Event::RequestRejected {
+                address: address.to_string(),
+                reason: "a bundle request for an unknown content hash".into(),
+            });
+            return Err(Status::not_found("no bundle with that content hash"));
+        }
+        Ok(())
+    }
+
     fn flush_events(&self, state: &mut JobState) {
         for e in state.take_events() {
             (self.events)(e);
@@ -105,26 +129,38 @@ impl Coordinator for CoordinatorService {
         }))
     }
 
-    async fn fetch_bundle(
+    async fn fetch_manifest(
         &self,
-        request: Request<FetchBundleRequest>,
-    ) -> Result<Response<FetchBundleReply>, Status> {
+        request: Request<FetchManifestRequest>,
+    ) -> Result<Response<BundleManifest>, Status> {
         let address = peer(&request);
         let r = request.into_inner();
-        {
-            let mut state = self.state.lock().expect("state lock");
-            state
-                .heartbeat(&r.worker_id, Instant::now())
-                .map_err(|e| self.status(e, &address))?;
-        }
-        if r.bundle_hash != self.bundle_hash {
-            (self.events)(Event::RequestRejected {
-                address,
-                reason: "a bundle request for an unknown content hash".into(),
-            });
-            return Err(Status::not_found("no bundle with that content hash"));
-        }
-        Ok(Response::new(FetchBundleReply::from(self.bundle.as_ref())))
+        self.check_bundle_request(&r.worker_id, &r.bundle_hash, &address)?;
+        Ok(Response::new(self.bundle.manifest().await))
+    }
+
+    type FetchChunksStream =
+        tokio_stream::wrappers::ReceiverStream<Result<tessera_proto::BundleChunk, Status>>;
+
+    async fn fetch_chunks(
+        &self,
+        request: Request<FetchChunksRequest>,
+    ) -> Result<Response<Self::FetchChunksStream>, Status> {
+        let address = peer(&request);
+        let r = request.into_inner();
+        self.check_bundle_request(&r.worker_id, &r.bundle_hash, &address)?;
+        let hashes = self
+            .bundle
+            .check_request(&r.chunks)
+            .await
+            .map_err(|reason| {
+                (self.events)(Event::RequestRejected {
+                    address: address.clone(),
+                    reason: reason.clone(),
+                });
+                Status::invalid_argument(reason)
+            })?;
+        Ok(Response::new(self.bundle.stream(hashes)))
     }
 
     async fn lease(&self, request: Request<LeaseRequest>) -> Result<Response<LeaseReply>, Status> {

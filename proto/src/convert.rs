@@ -2,9 +2,8 @@
 //! Conversions from the wire are `TryFrom` and refuse what the job model cannot hold, with a
 //! message naming the field.
 
-use std::collections::BTreeMap;
-
-use tessera_job::{BatchId, Bundle, PathStats, Tile, WorkItem};
+use tessera_job::bundle::{ChunkHash, Manifest, ManifestError, ManifestFile};
+use tessera_job::{BatchId, PathStats, Tile, WorkItem};
 
 use crate::wire;
 
@@ -141,41 +140,69 @@ impl TryFrom<&wire::Batch> for WorkItem {
     }
 }
 
-impl From<&Bundle> for wire::FetchBundleReply {
-    fn from(b: &Bundle) -> Self {
-        wire::FetchBundleReply {
-            name: b.name.clone(),
-            scene_file: b.scene_file.clone(),
-            files: b
+impl From<&Manifest> for wire::BundleManifest {
+    fn from(m: &Manifest) -> Self {
+        wire::BundleManifest {
+            name: m.name.clone(),
+            scene_file: m.scene_file.clone(),
+            chunk_bytes: m.chunk_bytes,
+            files: m
                 .files
                 .iter()
-                .map(|(path, contents)| wire::BundleFile {
-                    path: path.clone(),
-                    contents: contents.clone(),
+                .map(|f| wire::ManifestFile {
+                    path: f.path.clone(),
+                    size: f.size,
+                    chunks: f.chunks.iter().map(|h| h.to_vec()).collect(),
                 })
                 .collect(),
         }
     }
 }
 
-impl From<wire::FetchBundleReply> for Bundle {
-    fn from(r: wire::FetchBundleReply) -> Self {
-        Bundle {
+impl TryFrom<wire::BundleManifest> for Manifest {
+    type Error = ManifestError;
+
+    /// A manifest whose hashes are 32 bytes and whose shape [`Manifest::check`] accepts.
+    fn try_from(r: wire::BundleManifest) -> Result<Self, ManifestError> {
+        let files = r
+            .files
+            .into_iter()
+            .map(|f| {
+                let chunks = f
+                    .chunks
+                    .iter()
+                    .map(|h| ChunkHash::try_from(h.as_slice()))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|_| {
+                        ManifestError::Malformed(format!(
+                            "{}: a chunk hash of the wrong length",
+                            f.path
+                        ))
+                    })?;
+                Ok(ManifestFile {
+                    path: f.path,
+                    size: f.size,
+                    chunks,
+                })
+            })
+            .collect::<Result<Vec<_>, ManifestError>>()?;
+        let m = Manifest {
             name: r.name,
             scene_file: r.scene_file,
-            files: r
-                .files
-                .into_iter()
-                .map(|f| (f.path, f.contents))
-                .collect::<BTreeMap<_, _>>(),
-        }
+            chunk_bytes: r.chunk_bytes,
+            files,
+        };
+        m.check()?;
+        Ok(m)
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use std::collections::BTreeMap;
+
     use super::*;
-    use tessera_job::{LightSamplerKind, RenderSettings, SamplerKind};
+    use tessera_job::{Bundle, LightSamplerKind, RenderSettings, SamplerKind};
 
     #[test]
     fn settings_round_trip_and_bad_ones_are_named() {
@@ -229,11 +256,19 @@ mod tests {
         assert!(WorkItem::try_from(&empty).is_err());
         let mut files = BTreeMap::new();
         files.insert("a.obj".to_string(), b"v 1 2 3".to_vec());
+        files.insert("s.toml".to_string(), b"[film]".to_vec());
         let b = Bundle {
             name: "n".into(),
             scene_file: "s.toml".into(),
             files,
         };
-        assert_eq!(Bundle::from(wire::FetchBundleReply::from(&b)), b);
+        let m = b.manifest(3);
+        assert_eq!(
+            Manifest::try_from(wire::BundleManifest::from(&m)),
+            Ok(m.clone())
+        );
+        let mut bad = wire::BundleManifest::from(&m);
+        bad.files[0].chunks[0].pop();
+        assert!(Manifest::try_from(bad).is_err());
     }
 }

@@ -203,6 +203,8 @@ impl Proc {
         let mut child = Command::new(env!("CARGO_BIN_EXE_tessera"))
             .args(args)
             .args(["--log-format", "json"])
+            // Workers' default chunk cache: inside the test's folder, never the user's.
+            .env("TESSERA_CACHE", dir.join(".tessera-cache"))
             .current_dir(dir)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -302,6 +304,7 @@ pub fn run_tessera(dir: &Path, args: &[&str]) -> Exited {
     let out = Command::new(env!("CARGO_BIN_EXE_tessera"))
         .args(args)
         .args(["--log-format", "json"])
+        .env("TESSERA_CACHE", dir.join(".tessera-cache"))
         .current_dir(dir)
         .stdin(Stdio::null())
         .output()

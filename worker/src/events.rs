@@ -25,6 +25,15 @@ pub enum Event {
     },
     /// Connected again after failures.
     Reconnected { coordinator: String },
+    /// The job's bundle is here: `fetched_chunks` of its `chunks` came over the network, the
+    /// others from the disk cache.
+    BundleFetched {
+        bytes: u64,
+        chunks: usize,
+        fetched_chunks: usize,
+        fetched_bytes: u64,
+        seconds: f64,
+    },
     SceneLoaded {
         name: String,
         triangles: usize,
@@ -59,6 +68,7 @@ impl Event {
         match self {
             Event::Retrying { .. } => "retrying",
             Event::Reconnected { .. } => "reconnected",
+            Event::BundleFetched { .. } => "bundle.fetched",
             Event::SceneLoaded { .. } => "scene.loaded",
             Event::SceneFailed { .. } => "scene.failed",
             Event::Joined { .. } => "joined",
@@ -95,6 +105,17 @@ impl fmt::Display for Event {
                 "{error}; retrying (attempt {attempt}, next in {next_secs:.1} s)"
             ),
             Event::Reconnected { coordinator } => write!(f, "connected to {coordinator} again"),
+            Event::BundleFetched {
+                bytes,
+                chunks,
+                fetched_chunks,
+                fetched_bytes,
+                seconds,
+            } => write!(
+                f,
+                "scene bundle here ({bytes} bytes in {chunks} chunks): fetched {fetched_chunks} chunks ({fetched_bytes} bytes), {} from the cache, in {seconds:.2} s",
+                chunks - fetched_chunks
+            ),
             Event::SceneLoaded {
                 name,
                 triangles,

@@ -11,6 +11,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 mod backoff;
+pub mod cache;
 mod client;
 pub mod events;
 mod session;
@@ -19,9 +20,12 @@ mod summary;
 pub use events::{Event, Events, Severity};
 pub use session::HEARTBEAT;
 pub use summary::{StopReason, WorkerSummary};
+use tessera_job::bundle::{Assembly, ChunkHash, Manifest};
 use tessera_job::{Bundle, ESTIMATOR_VERSION, RenderSettings};
 use tessera_proto::auth::TokenInterceptor;
-use tessera_proto::{FetchBundleRequest, JoinRequest, PROTOCOL_VERSION};
+use tessera_proto::{
+    FetchChunksRequest, FetchManifestRequest, JoinRequest, LeaveRequest, PROTOCOL_VERSION,
+};
 use tessera_render::{LightSamplers, Scene};
 use tokio::sync::watch;
 use tonic::Code;
@@ -48,6 +52,11 @@ pub struct WorkerConfig {
     /// PEM certificate(s) of the authority that signed the coordinator's TLS certificate; with
     /// it the connection is TLS (the URL should be `https://`).
     pub ca: Option<Vec<u8>>,
+    /// The disk cache of bundle chunks (`None`: every bundle is fetched whole, into memory).
+    pub cache: Option<cache::ChunkCache>,
+    /// Only fetch the job's bundle (into the cache), then leave: warms a host's cache before a
+    /// big job.
+    pub prefetch_only: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -142,9 +151,43 @@ pub async fn run(
         }
         failures = 0;
         backoff.reset();
+        if config.prefetch_only {
+            match fetch_bundle(
+                &mut client,
+                &worker_id,
+                &job.bundle_hash,
+                config.cache.as_ref(),
+            )
+            .await
+            {
+                Ok((_, fetched)) => {
+                    events(fetched);
+                    let _ = client
+                        .leave(LeaveRequest {
+                            worker_id: worker_id.clone(),
+                            reason: "prefetched the bundle".into(),
+                        })
+                        .await;
+                    return Ok(totals.summary(StopReason::Prefetched, start));
+                }
+                Err(e) => {
+                    events(Event::SceneFailed { error: e });
+                    tokio::time::sleep(backoff.wait()).await;
+                    continue;
+                }
+            }
+        }
         let scene = match scenes.get(&job.bundle_hash) {
             Some(s) => s.clone(),
-            None => match fetch_scene(&mut client, &worker_id, &job.bundle_hash).await {
+            None => match fetch_scene(
+                &mut client,
+                &worker_id,
+                &job.bundle_hash,
+                config.cache.as_ref(),
+                &events,
+            )
+            .await
+            {
                 Ok(s) => {
                     events(Event::SceneLoaded {
                         name: s.name.clone(),
@@ -191,28 +234,96 @@ pub async fn run(
     }
 }
 
-/// Fetch the bundle, check its content hash, load the scene (BVH included) off the async
+/// Fetch the bundle (see [`fetch_bundle`]), then load the scene (BVH included) off the async
 /// threads.
 async fn fetch_scene(
     client: &mut Client,
     worker_id: &str,
     hash: &[u8],
+    cache: Option<&cache::ChunkCache>,
+    events: &Events,
 ) -> Result<Arc<Scene>, String> {
-    let reply = client
-        .fetch_bundle(FetchBundleRequest {
-            worker_id: worker_id.to_string(),
-            bundle_hash: hash.to_vec(),
-        })
-        .await
-        .map_err(|s| format!("fetching the bundle: {}", s.message()))?
-        .into_inner();
-    let bundle = Bundle::from(reply);
-    if bundle.content_hash().as_slice() != hash {
-        return Err("the bundle received does not match its content hash".into());
-    }
+    let (bundle, fetched) = fetch_bundle(client, worker_id, hash, cache).await?;
+    events(fetched);
     let scene = tokio::task::spawn_blocking(move || Scene::load(&bundle))
         .await
         .map_err(|e| e.to_string())?
         .map_err(|e| e.to_string())?;
     Ok(Arc::new(scene))
+}
+
+/// Fetch the bundle with content hash `hash`: its manifest, then only the chunks the cache
+/// lacks (streamed; each checked against its hash and stored), the rest read from the cache;
+/// the whole checked against `hash`. Returns it and the [`Event::BundleFetched`] to publish.
+async fn fetch_bundle(
+    client: &mut Client,
+    worker_id: &str,
+    hash: &[u8],
+    cache: Option<&cache::ChunkCache>,
+) -> Result<(Bundle, Event), String> {
+    let start = Instant::now();
+    let manifest = client
+        .fetch_manifest(FetchManifestRequest {
+            worker_id: worker_id.to_string(),
+            bundle_hash: hash.to_vec(),
+        })
+        .await
+        .map_err(|s| format!("fetching the bundle's manifest: {}", s.message()))?
+        .into_inner();
+    let manifest =
+        Manifest::try_from(manifest).map_err(|e| format!("the bundle's manifest: {e}"))?;
+    let mut assembly = Assembly::new(&manifest).map_err(|e| e.to_string())?;
+    let distinct: Vec<ChunkHash> = manifest.distinct_chunks().iter().map(|d| d.0).collect();
+    if let Some(cache) = cache {
+        for h in &distinct {
+            if let Some(bytes) = cache.get(h) {
+                assembly.place(h, &bytes).map_err(|e| e.to_string())?;
+            }
+        }
+    }
+    let missing: Vec<ChunkHash> = distinct
+        .iter()
+        .copied()
+        .filter(|h| assembly.needs(h))
+        .collect();
+    let mut fetched_bytes = 0u64;
+    if !missing.is_empty() {
+        let mut stream = client
+            .fetch_chunks(FetchChunksRequest {
+                worker_id: worker_id.to_string(),
+                bundle_hash: hash.to_vec(),
+                chunks: missing.iter().map(|h| h.to_vec()).collect(),
+            })
+            .await
+            .map_err(|s| format!("fetching the bundle's chunks: {}", s.message()))?
+            .into_inner();
+        while let Some(chunk) = stream
+            .message()
+            .await
+            .map_err(|s| format!("fetching the bundle's chunks: {}", s.message()))?
+        {
+            let h = ChunkHash::try_from(chunk.hash.as_slice())
+                .map_err(|_| "the coordinator sent a chunk hash of the wrong length")?;
+            assembly.place(&h, &chunk.data).map_err(|e| e.to_string())?;
+            fetched_bytes += chunk.data.len() as u64;
+            if let Some(cache) = cache {
+                cache.put(&h, &chunk.data)?;
+            }
+        }
+    }
+    let bundle = assembly.finish().map_err(|e| e.to_string())?;
+    if bundle.content_hash().as_slice() != hash {
+        return Err("the bundle received does not match its content hash".into());
+    }
+    if let Some(cache) = cache {
+        cache.evict(&distinct.iter().copied().collect());
+    }
+    let fetched = Event::BundleFetched {
+        bytes: manifest.size(),
+        chunks: distinct.len(),
+        fetched_chunks: missing.len(),
+        fetched_bytes,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    Ok((bundle, fetched))
 }

@@ -8,6 +8,8 @@ pub enum StopReason {
     JobDone,
     /// Ctrl-C: the batches in hand were finished (first Ctrl-C) or abandoned (second).
     Interrupted,
+    /// `--prefetch`: the job's bundle is in the cache.
+    Prefetched,
 }
 
 #[derive(Debug, Clone)]
