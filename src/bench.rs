@@ -51,9 +51,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let start = Instant::now();
     let (bundle, description) = crate::local::load_description(args.scene.as_deref())?;
     let parsed = start.elapsed().as_secs_f64();
-    let mut scene = tessera_render::Scene::build(description, &bundle)?;
+    // As a worker does: the OBJ text is dropped once the meshes are read.
+    let mut scene = tessera_render::Scene::build_owned(description, bundle)?;
     let loaded = start.elapsed().as_secs_f64();
-    drop(bundle);
     let after_load = peak_resident_bytes();
     let pool = thread_pool(args.threads)?;
     let mut base = args.settings.apply(scene.settings);

@@ -64,10 +64,17 @@ pub struct Bvh {
 
 impl Bvh {
     pub fn build(triangles: &[Triangle], preset: BvhPreset) -> Bvh {
+        Bvh::from_triangles(triangles.to_vec(), preset)
+    }
+
+    /// [`Bvh::build`] from triangles it may consume: their storage becomes obvhs's input in
+    /// place, and obvhs's own copy of the leaf order is taken, not cloned, so building holds one
+    /// copy of the triangles besides the BVH.
+    pub fn from_triangles(triangles: Vec<Triangle>, preset: BvhPreset) -> Bvh {
         let mut extent = 0.0f32;
         if let Some(first) = triangles.first() {
             let (mut lo, mut hi) = (first.p[0], first.p[0]);
-            for t in triangles {
+            for t in &triangles {
                 for v in t.p {
                     lo = lo.min(v);
                     hi = hi.max(v);
@@ -90,19 +97,25 @@ impl Bvh {
                 inv_k: 1.0 / k,
             };
         }
+        // Same size and alignment: collected in place.
         let obvhs_tris: Vec<obvhs::triangle::Triangle> = triangles
-            .iter()
+            .into_iter()
             .map(|t| obvhs::triangle::Triangle {
                 v0: t.p[0],
                 v1: t.p[1],
                 v2: t.p[2],
             })
             .collect();
-        let cwbvh = build_cwbvh_from_tris(&obvhs_tris, preset.params(), &mut Duration::default());
-        let order = cwbvh.primitive_indices.clone();
+        let mut cwbvh =
+            build_cwbvh_from_tris(&obvhs_tris, preset.params(), &mut Duration::default());
+        // Traversal hands out leaf slots, never `primitive_indices`: it is our `order`.
+        let order = std::mem::take(&mut cwbvh.primitive_indices);
         let tris = order
             .iter()
-            .map(|&i| TriangleSoa::from(&triangles[i as usize]))
+            .map(|&i| {
+                let t = &obvhs_tris[i as usize];
+                TriangleSoa::from(&Triangle::new(t.v0, t.v1, t.v2))
+            })
             .collect();
         Bvh {
             cwbvh: Some(cwbvh),

@@ -42,6 +42,27 @@ impl Scene {
         Scene::build(tessera_scene::load(bundle)?, bundle)
     }
 
+    /// [`Scene::load`] from a bundle it may consume: once the meshes are read, every file but
+    /// the textures is dropped, so the BVH is built without the OBJ text beside it.
+    pub fn load_owned(bundle: Bundle) -> Result<Scene, SceneError> {
+        Scene::build_owned(tessera_scene::load(&bundle)?, bundle)
+    }
+
+    /// [`Scene::build`] from a bundle it may consume: every file but the textures is dropped
+    /// before the BVH is built.
+    pub fn build_owned(desc: SceneDescription, mut bundle: Bundle) -> Result<Scene, SceneError> {
+        let textures: std::collections::HashSet<&str> = desc
+            .materials
+            .iter()
+            .flat_map(|m| [&m.map_kd, &m.map_ks, &m.map_d])
+            .filter_map(|t| t.as_ref().map(|t| t.file.as_str()))
+            .collect();
+        bundle
+            .files
+            .retain(|path, _| textures.contains(path.as_str()));
+        Scene::build(desc, &bundle)
+    }
+
     /// Make a checked description renderable: normals, materials (their textures decoded from
     /// `bundle`), emitters, BVH.
     pub fn build(desc: SceneDescription, bundle: &Bundle) -> Result<Scene, SceneError> {
@@ -110,7 +131,7 @@ impl Scene {
                 )
             })
             .collect();
-        let bvh = Bvh::build(&triangles, BvhPreset::default());
+        let bvh = Bvh::from_triangles(triangles, BvhPreset::default());
         Ok(Scene {
             name,
             camera: Camera::from_spec(&camera, width, height),
@@ -198,7 +219,7 @@ impl Scene {
 
     /// Rebuild the BVH with another preset (the benchmark compares them).
     pub fn rebuild_bvh(&mut self, preset: BvhPreset) {
-        self.bvh = Bvh::build(&triangles_of(&self.mesh), preset);
+        self.bvh = Bvh::from_triangles(triangles_of(&self.mesh), preset);
     }
 
     pub fn triangle_count(&self) -> usize {

@@ -245,7 +245,7 @@ async fn fetch_scene(
 ) -> Result<Arc<Scene>, String> {
     let (bundle, fetched) = fetch_bundle(client, worker_id, hash, cache).await?;
     events(fetched);
-    let scene = tokio::task::spawn_blocking(move || Scene::load(&bundle))
+    let scene = tokio::task::spawn_blocking(move || Scene::load_owned(bundle))
         .await
         .map_err(|e| e.to_string())?
         .map_err(|e| e.to_string())?;
