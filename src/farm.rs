@@ -210,11 +210,30 @@ fn worker_name() -> String {
     format!("{host}:{}", std::process::id())
 }
 
-/// A watch channel counting Ctrl-Cs.
+/// A watch channel counting Ctrl-Cs and SIGTERMs.
 fn interrupts() -> watch::Receiver<u32> {
     let (tx, rx) = watch::channel(0u32);
     tokio::spawn(async move {
-        while tokio::signal::ctrl_c().await.is_ok() {
+        // SIGTERM is what systemd, Kubernetes and Slurm send: it drains like Ctrl-C.
+        #[cfg(unix)]
+        let mut term =
+            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+        loop {
+            #[cfg(unix)]
+            let got = tokio::select! {
+                r = tokio::signal::ctrl_c() => r.is_ok(),
+                r = async {
+                    match term.as_mut() {
+                        Some(t) => t.recv().await,
+                        None => std::future::pending().await,
+                    }
+                } => r.is_some(),
+            };
+            #[cfg(not(unix))]
+            let got = tokio::signal::ctrl_c().await.is_ok();
+            if !got {
+                break;
+            }
             tx.send_modify(|n| *n += 1);
         }
     });

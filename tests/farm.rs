@@ -356,3 +356,37 @@ impl HandRenderer {
         }
     }
 }
+
+#[test]
+fn sigterm_drains_a_worker_like_ctrl_c() {
+    let dir = TempDir::new("worker-sigterm");
+    let (c, url) = coordinator(dir.path(), &["--spp", "1024", "--no-journal"]);
+    let w = worker(dir.path(), &url, "1");
+    w.wait_event("joined", Duration::from_secs(60));
+    // Let it lease and start rendering.
+    std::thread::sleep(Duration::from_millis(500));
+    let pid = w.child.id().to_string();
+    assert!(
+        std::process::Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let stopped = w.wait(Duration::from_secs(60));
+    assert!(
+        stopped.ok,
+        "SIGTERM must drain, not kill: {}",
+        stopped.text()
+    );
+    assert!(
+        stopped.event("interrupted").is_some(),
+        "no interrupted event: {}",
+        stopped.text()
+    );
+    assert_eq!(
+        stopped.event("worker.done").unwrap()["reason"],
+        "interrupted"
+    );
+    drop(c);
+}
