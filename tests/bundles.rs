@@ -20,6 +20,22 @@ fn cornell_copy(dir: &Path) -> std::path::PathBuf {
     scene.join("scene.toml")
 }
 
+/// A worker of two threads whose chunk cache is `cache`.
+fn cached_worker(dir: &Path, url: &str, cache: &Path) -> Proc {
+    Proc::start(
+        &[
+            "worker",
+            "--coordinator",
+            url,
+            "--threads",
+            "2",
+            "--cache",
+            cache.to_str().unwrap(),
+        ],
+        dir,
+    )
+}
+
 /// Render the job at `scene` with one worker using `cache`; returns the worker's
 /// `bundle.fetched` event and the image's bytes.
 fn farm_render(
@@ -40,18 +56,7 @@ fn farm_render(
             "--no-journal",
         ],
     );
-    let w = Proc::start(
-        &[
-            "worker",
-            "--coordinator",
-            &url,
-            "--threads",
-            "2",
-            "--cache",
-            cache.to_str().unwrap(),
-        ],
-        dir,
-    );
+    let w = cached_worker(dir, &url, cache);
     let fetched = w.wait_event("bundle.fetched", Duration::from_secs(60));
     let done = c.wait(Duration::from_secs(120));
     assert!(done.ok, "coordinator failed: {}", done.text());
@@ -178,18 +183,7 @@ fn prefetch_fills_the_cache_and_leaves() {
     assert_eq!(count(fetched, "fetched_chunks"), count(fetched, "chunks"));
     assert_eq!(warm.event("worker.done").unwrap()["batches"], 0);
     // A worker on the warm cache renders the job without fetching a chunk.
-    let w = Proc::start(
-        &[
-            "worker",
-            "--coordinator",
-            &url,
-            "--threads",
-            "2",
-            "--cache",
-            cache.to_str().unwrap(),
-        ],
-        dir.path(),
-    );
+    let w = cached_worker(dir.path(), &url, &cache);
     let fetched = w.wait_event("bundle.fetched", Duration::from_secs(60));
     assert_eq!(count(&fetched, "fetched_chunks"), 0, "{fetched}");
     assert!(c.wait(Duration::from_secs(120)).ok);
