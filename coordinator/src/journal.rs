@@ -26,8 +26,8 @@
 //! wrong image.
 //!
 //! When a job completes, the final checkpoint leaves the journal compacted to the final sums
-//! (about half the film's 104 bytes a pixel, trimmed), so the same job can later be resumed
-//! with more samples per pixel.
+//! (trimmed: at most half the film's 104 bytes a pixel, 29 at 1 spp), so the same job can later
+//! be resumed with more samples per pixel.
 
 use std::collections::HashMap;
 use std::fs::{File, OpenOptions};

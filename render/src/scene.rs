@@ -54,8 +54,8 @@ impl Scene {
         let textures: std::collections::HashSet<&str> = desc
             .materials
             .iter()
-            .flat_map(|m| [&m.map_kd, &m.map_ks, &m.map_d])
-            .filter_map(|t| t.as_ref().map(|t| t.file.as_str()))
+            .flat_map(|m| m.textures())
+            .map(|t| t.file.as_str())
             .collect();
         bundle
             .files
