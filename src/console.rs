@@ -207,6 +207,7 @@ pub fn log_coordinator_event(e: &CoordinatorEvent) {
             worker = %worker,
         }, "{e}"),
         CoordinatorEvent::RequestRejected { address, reason }
+        | CoordinatorEvent::ConnectionDropped { address, reason }
         | CoordinatorEvent::WorkerRefused { address, reason } => {
             emit!(warn, kind, { address = %address, reason = %reason, }, "{e}")
         }

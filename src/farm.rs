@@ -126,7 +126,9 @@ pub struct WorkerArgs {
     /// Render threads. Default: all cores.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     threads: Option<u32>,
-    /// A name for the coordinator's log. Default: host name and process id.
+    /// A name for the coordinator's log. Default: host name, process id and a random suffix
+    /// (containers all run as pid 1); the coordinator adds `-2`, `-3`, … to a name a connected
+    /// worker has already.
     #[arg(long)]
     name: Option<String>,
     /// The coordinator's shared token.
@@ -199,7 +201,10 @@ pub fn runtime() -> Result<tokio::runtime::Runtime> {
 }
 
 fn worker_name() -> String {
-    let host = std::fs::read_to_string("/etc/hostname")
+    // The kernel's host name (a container's own), else the file.
+    let host = ["/proc/sys/kernel/hostname", "/etc/hostname"]
+        .iter()
+        .find_map(|f| std::fs::read_to_string(f).ok())
         .map(|h| h.trim().to_string())
         .unwrap_or_default();
     let host = if host.is_empty() {
@@ -207,7 +212,10 @@ fn worker_name() -> String {
     } else {
         host
     };
-    format!("{host}:{}", std::process::id())
+    // The process id alone is not unique: every container's first process is pid 1.
+    let suffix = tessera_coordinator::generate_token()
+        .map_or_else(|_| String::new(), |t| format!(":{}", &t[..4]));
+    format!("{host}:{}{suffix}", std::process::id())
 }
 
 /// A watch channel counting Ctrl-Cs and SIGTERMs.

@@ -281,3 +281,53 @@ fn tls_workers_render_the_same_bytes() {
         reference_render(dir.path(), "4")
     );
 }
+
+/// Each TLS or URL mistake stops the worker with its cause and fix, and the coordinator names
+/// the connection it dropped (they used to read `transport error` and retry forever).
+#[test]
+fn tls_and_url_mistakes_are_named_on_both_sides() {
+    let dir = TempDir::new("tls-mistakes");
+    let names = vec!["localhost".to_string(), "127.0.0.1".to_string()];
+    let cert = rcgen::generate_simple_self_signed(names.clone()).unwrap();
+    let other = rcgen::generate_simple_self_signed(names).unwrap();
+    std::fs::write(dir.path().join("cert.pem"), cert.cert.pem()).unwrap();
+    std::fs::write(dir.path().join("key.pem"), cert.signing_key.serialize_pem()).unwrap();
+    std::fs::write(dir.path().join("other.pem"), other.cert.pem()).unwrap();
+    let tls_args = ["--tls-cert", "cert.pem", "--tls-key", "key.pem"];
+    let (tls, tls_url) = coordinator(dir.path(), &tls_args);
+    // In a folder of its own: its output and journal are not the other's.
+    let plain_dir = dir.path().join("plain");
+    std::fs::create_dir(&plain_dir).unwrap();
+    let (plain, plain_url) = coordinator(&plain_dir, &[]);
+    let https = |url: &str| url.replace("http://", "https://");
+    let fails = |args: &[&str], says: &str| {
+        let mut all = vec!["worker", "--threads", "1"];
+        all.extend_from_slice(args);
+        let w = Proc::start(&all, dir.path()).wait(Duration::from_secs(30));
+        assert!(!w.ok, "{args:?} should stop the worker");
+        assert!(w.text().contains(says), "{args:?}: {}", w.text());
+    };
+    let dropped = |c: &Proc, says: &str| {
+        c.wait_event_where(
+            "connection.dropped",
+            |v| v["reason"].as_str().unwrap_or_default().contains(says),
+            Duration::from_secs(10),
+        )
+    };
+
+    fails(&["--coordinator", &tls_url], "speaks TLS: write https://");
+    dropped(&tls, "spoke plain HTTP/2 to this TLS port");
+    fails(
+        &["--coordinator", &https(&tls_url), "--ca", "other.pem"],
+        "not signed by the authority in --ca",
+    );
+    dropped(&tls, "does not trust this coordinator's certificate");
+    fails(
+        &["--coordinator", &https(&plain_url), "--ca", "cert.pem"],
+        "answered in plain text, not TLS",
+    );
+    dropped(&plain, "began a TLS handshake");
+    fails(&["--coordinator", &https(&tls_url)], "no --ca was given");
+    let bare = tls_url.trim_start_matches("http://").to_string();
+    fails(&["--coordinator", &bare], &format!("write http://{bare}"));
+}

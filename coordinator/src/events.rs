@@ -65,6 +65,8 @@ pub enum Event {
     BatchRequeued { batch: BatchId, worker: String },
     /// A request was refused (bad token, bad batch, unknown bundle); nothing was merged.
     RequestRejected { address: String, reason: String },
+    /// A connection was dropped before any call (the wrong protocol, an untrusted certificate).
+    ConnectionDropped { address: String, reason: String },
     /// A worker was refused at its first call (another protocol or estimator version).
     WorkerRefused { address: String, reason: String },
     /// Samples merged so far, of `total`; `resumed` of them came from the journal at start.
@@ -88,6 +90,7 @@ impl Event {
             Event::WorkerLost { .. } => "worker.lost",
             Event::BatchRequeued { .. } => "batch.requeued",
             Event::RequestRejected { .. } => "request.rejected",
+            Event::ConnectionDropped { .. } => "connection.dropped",
             Event::WorkerRefused { .. } => "worker.refused",
             Event::Progress { .. } => "progress",
         }
@@ -99,6 +102,7 @@ impl Event {
             | Event::WorkerLost { .. }
             | Event::BatchRequeued { .. }
             | Event::RequestRejected { .. }
+            | Event::ConnectionDropped { .. }
             | Event::WorkerRefused { .. } => Severity::Warning,
             _ => Severity::Info,
         }
@@ -131,7 +135,7 @@ impl fmt::Display for Event {
                 threads,
             } => write!(
                 f,
-                "worker {worker} ({name}, {address}, {threads} threads) joined"
+                "worker {name} ({worker}, {address}, {threads} threads) joined"
             ),
             Event::WorkerLeft {
                 worker,
@@ -144,7 +148,7 @@ impl fmt::Display for Event {
                 } else {
                     reason
                 };
-                write!(f, "worker {worker} ({name}) left ({reason})")?;
+                write!(f, "worker {name} ({worker}) left ({reason})")?;
                 if *requeued > 0 {
                     write!(f, "; {requeued} batches back in the queue")?;
                 }
@@ -159,7 +163,7 @@ impl fmt::Display for Event {
                 requeued,
             } => write!(
                 f,
-                "worker {worker} ({name}, {address}) lost: silent for {silent_secs:.1} s; {leases_expired} leases expired, {requeued} batches back in the queue"
+                "worker {name} ({worker}, {address}) lost: silent for {silent_secs:.1} s; {leases_expired} leases expired, {requeued} batches back in the queue"
             ),
             Event::BatchRequeued { batch, worker } => write!(
                 f,
@@ -168,6 +172,9 @@ impl fmt::Display for Event {
             ),
             Event::RequestRejected { address, reason } => {
                 write!(f, "rejected a request from {address}: {reason}")
+            }
+            Event::ConnectionDropped { address, reason } => {
+                write!(f, "dropped a connection from {address}: {reason}")
             }
             Event::WorkerRefused { address, reason } => {
                 write!(f, "refused a worker at {address}: {reason}")

@@ -302,7 +302,8 @@ impl JobState {
                 silent_secs: now.saturating_duration_since(w.last_seen).as_secs_f64(),
             })
             .collect();
-        workers.sort_by(|a, b| a.id.cmp(&b.id));
+        // In the order they joined (`#2` before `#10`).
+        workers.sort_by_key(|w| (w.id.len(), w.id.clone()));
         JobStatus {
             samples_done: self.counters.samples_merged,
             total_samples: self.total_samples,
@@ -312,6 +313,19 @@ impl JobState {
             complete: self.is_complete(),
             workers,
         }
+    }
+
+    /// `name`, or `name-2`, `name-3`, … if a connected worker goes by it already (two
+    /// containers of one image, a worker restarted while its predecessor's leases run out).
+    fn unique_name(&self, name: String) -> String {
+        let taken = |n: &str| self.workers.values().any(|w| w.name == n);
+        if !taken(&name) {
+            return name;
+        }
+        (2..)
+            .map(|k| format!("{name}-{k}"))
+            .find(|n| !taken(n))
+            .expect("an unused suffix")
     }
 
     /// A new worker joins; returns its id, or refuses it when [`MAX_WORKERS`] are joined.
@@ -325,8 +339,9 @@ impl JobState {
         if self.workers.len() >= MAX_WORKERS {
             return Err(RequestError::TooManyWorkers(self.workers.len()));
         }
-        let name: String = name.chars().take(128).collect();
-        let id = format!("w{}", self.next_worker);
+        let name = self.unique_name(name.chars().take(128).collect());
+        // `#N`: not a name a host or a person gives, so ids and names never read alike.
+        let id = format!("#{}", self.next_worker);
         self.next_worker += 1;
         self.events.push(Event::WorkerJoined {
             worker: id.clone(),
@@ -784,6 +799,21 @@ mod tests {
         let zero = s.join("zero", "z", 0, t).unwrap();
         assert!(s.lease(&zero, 0.0, 2, t).unwrap().batches.is_empty());
         assert_eq!(s.lease(&zero, 0.0, 1, t).unwrap().batches.len(), 2);
+    }
+
+    #[test]
+    fn names_are_unique_among_connected_workers_and_ids_are_not_names() {
+        let mut s = state();
+        let t = Instant::now();
+        let ids: Vec<String> = (0..3)
+            .map(|_| s.join("vm:1", "10.0.0.1:1", 1, t).unwrap())
+            .collect();
+        assert_eq!(ids, ["#1", "#2", "#3"]);
+        let names: Vec<String> = s.status(t).workers.into_iter().map(|w| w.name).collect();
+        assert_eq!(names, ["vm:1", "vm:1-2", "vm:1-3"]);
+        // A person's name like the old ids (`w1`) is kept as given.
+        s.join("w1", "10.0.0.2:1", 1, t).unwrap();
+        assert_eq!(s.status(t).workers[3].name, "w1");
     }
 
     #[test]

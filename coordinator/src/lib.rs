@@ -10,6 +10,7 @@ mod bundles;
 pub mod events;
 pub mod job;
 pub mod journal;
+mod listener;
 mod service;
 
 use std::collections::HashSet;
@@ -23,7 +24,6 @@ use tessera_job::{BatchId, Bundle, Film, JobSpec, PathStats, Plan, RenderSetting
 use tessera_proto::auth::TokenCheck;
 use tessera_proto::coordinator_server::CoordinatorServer;
 use tokio::net::TcpListener;
-use tonic::transport::server::TcpIncoming;
 
 pub use events::{Event, Events, Severity};
 pub use job::{JobCounters, JobState, JobStatus, MAX_WORKERS, WorkerStatus};
@@ -394,23 +394,26 @@ impl Coordinator {
         );
         let address = listener.local_addr()?;
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
         let mut builder = tonic::transport::Server::builder()
             .concurrency_limit_per_connection(64)
             .max_concurrent_streams(Some(128))
             .timeout(Duration::from_secs(60));
-        if let Some((cert, key)) = &config.tls {
-            let identity = tonic::transport::Identity::from_pem(cert, key);
-            builder = builder
-                .tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))
-                .map_err(|e| CoordinatorError::Config(format!("TLS: {e}")))?;
-        }
-        let serving = tokio::spawn(builder.add_service(server).serve_with_incoming_shutdown(
-            incoming,
-            async {
-                let _ = stopped.await;
-            },
-        ));
+        let router = builder.add_service(server);
+        let until_stopped = async {
+            let _ = stopped.await;
+        };
+        let serving = match &config.tls {
+            Some((cert, key)) => {
+                let acceptor =
+                    listener::tls_acceptor(cert, key).map_err(CoordinatorError::Config)?;
+                let incoming = listener::tls(listener, acceptor, events.clone());
+                tokio::spawn(router.serve_with_incoming_shutdown(incoming, until_stopped))
+            }
+            None => {
+                let incoming = listener::plain(listener, events.clone());
+                tokio::spawn(router.serve_with_incoming_shutdown(incoming, until_stopped))
+            }
+        };
         events(Event::Listening {
             address,
             job_id: spec.id(),

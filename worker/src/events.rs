@@ -129,7 +129,10 @@ impl fmt::Display for Event {
                 worker_id,
                 job_id,
                 coordinator,
-            } => write!(f, "worker {worker_id} joined job {job_id} at {coordinator}"),
+            } => write!(
+                f,
+                "joined job {job_id} at {coordinator} as worker {worker_id}"
+            ),
             Event::Lost { error } => write!(f, "lost the coordinator: {error}; reconnecting"),
             Event::BadBatch { message } => f.write_str(message),
             Event::SubmissionRejected { what, message } => {

@@ -31,7 +31,26 @@ use tokio::sync::watch;
 use tonic::Code;
 
 use crate::backoff::Backoff;
-use crate::client::{Client, connect};
+use crate::client::{Client, Failure, connect, explain_with};
+
+/// Why a join failed.
+enum JoinFailure {
+    /// The coordinator refused this worker (token, version): it stops.
+    Refused(String),
+    /// A mistake in this worker's set-up: it stops.
+    Setup(String),
+    /// Passing: it tries again.
+    Passing(String),
+}
+
+impl From<Failure> for JoinFailure {
+    fn from(f: Failure) -> JoinFailure {
+        match f {
+            Failure::Setup(m) => JoinFailure::Setup(m),
+            Failure::Passing(m) => JoinFailure::Passing(m),
+        }
+    }
+}
 use crate::session::{Session, SessionEnd};
 use crate::summary::Totals;
 
@@ -88,6 +107,7 @@ pub async fn run(
     let mut backoff = Backoff::new();
     let mut totals = Totals::default();
     let mut failures = 0u32;
+    let mut joined_before = false;
     loop {
         if *interrupts.borrow() > 0 {
             return Ok(totals.summary(StopReason::Interrupted, start));
@@ -104,30 +124,41 @@ pub async fn run(
                 .await
                 .map_err(|s| {
                     if matches!(s.code(), Code::FailedPrecondition | Code::Unauthenticated) {
-                        format!("refused: {}", s.message())
+                        JoinFailure::Refused(s.message().to_string())
+                    } else if s.code() == Code::Unknown || s.code() == Code::Internal {
+                        // A transport failure at the first call of a connection.
+                        explain_with(
+                            &config.coordinator,
+                            &client::status_causes(&s),
+                            &format!("{s:?}"),
+                        )
+                        .into()
                     } else {
-                        format!("join failed: {}", s.message())
+                        JoinFailure::Passing(format!("join failed: {}", s.message()))
                     }
                 })?
                 .into_inner();
-            let job = joined.job.ok_or("the coordinator sent no job")?;
+            let job = joined
+                .job
+                .ok_or(JoinFailure::Passing("the coordinator sent no job".into()))?;
             if job.estimator_version != ESTIMATOR_VERSION {
-                return Err(format!(
-                    "refused: the job's sums come from estimator version {}, this worker renders version {ESTIMATOR_VERSION}",
+                return Err(JoinFailure::Refused(format!(
+                    "the job's sums come from estimator version {}, this worker renders version {ESTIMATOR_VERSION}",
                     job.estimator_version
-                ));
+                )));
             }
-            let settings =
-                RenderSettings::try_from(job.settings.ok_or("the job carries no settings")?)
-                    .map_err(|e| format!("the job's settings: {e}"))?;
-            Ok::<_, String>((client, joined.worker_id, job, settings))
+            let settings = RenderSettings::try_from(
+                job.settings
+                    .ok_or(JoinFailure::Passing("the job carries no settings".into()))?,
+            )
+            .map_err(|e| JoinFailure::Passing(format!("the job's settings: {e}")))?;
+            Ok::<_, JoinFailure>((client, joined.worker_id, job, settings))
         };
         let (mut client, worker_id, job, settings) = match attempt.await {
             Ok(x) => x,
-            Err(e) if e.starts_with("refused: ") => {
-                return Err(WorkerError::Refused(e["refused: ".len()..].to_string()));
-            }
-            Err(e) => {
+            Err(JoinFailure::Refused(why)) => return Err(WorkerError::Refused(why)),
+            Err(JoinFailure::Setup(why)) => return Err(WorkerError::Fatal(why)),
+            Err(JoinFailure::Passing(e)) => {
                 failures += 1;
                 let wait = backoff.wait();
                 if failures == 1 || failures.is_multiple_of(10) {
@@ -144,12 +175,15 @@ pub async fn run(
                 continue;
             }
         };
-        if failures > 0 {
+        // The first connection is announced by `Joined`; a later one after failures is a
+        // reconnection.
+        if failures > 0 && joined_before {
             events(Event::Reconnected {
                 coordinator: config.coordinator.clone(),
             });
         }
         failures = 0;
+        joined_before = true;
         backoff.reset();
         if config.prefetch_only {
             match fetch_bundle(
