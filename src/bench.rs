@@ -219,12 +219,16 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
         fresh: true,
         checkpoint_secs: 0,
         no_journal: false,
+        keep_journal: false,
+        overwrite: false,
     };
     // The embedded farm with and without its journal: the journal's cost, in the same run.
     let unjournaled = crate::farm::StateArgs {
         state: None,
         fresh: false,
         no_journal: true,
+        // Each round renders over the last round's image.
+        overwrite: true,
         ..state.clone()
     };
     const WAYS: [&str; 3] = [
@@ -249,7 +253,7 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
             settings,
             &plan,
             state,
-            dir.join(out),
+            (dir.join(out), None),
             threads,
             false,
         )?;

@@ -175,6 +175,9 @@ fn render_once(
         fresh: false,
         checkpoint_secs: 0,
         no_journal: true,
+        keep_journal: false,
+        // Each variant's run renders over the last one's image.
+        overwrite: true,
     };
     let summary = render_embedded(
         bundle.clone(),
@@ -182,7 +185,7 @@ fn render_once(
         settings,
         &plan,
         &state,
-        out.to_path_buf(),
+        (out.to_path_buf(), None),
         threads,
         false,
     )?;

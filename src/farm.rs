@@ -44,8 +44,37 @@ pub struct StateArgs {
     #[arg(long, default_value_t = 60)]
     pub checkpoint_secs: u64,
     /// Keep no journal: nothing survives a crash (for measuring the journal's cost).
-    #[arg(long, conflicts_with_all = ["state", "fresh"])]
+    #[arg(long, conflicts_with_all = ["state", "fresh", "keep_journal"])]
     pub no_journal: bool,
+    /// Keep the journal once the job is complete, so that a later run with more --spp adds
+    /// samples to this image instead of starting over. By default it is removed when the final
+    /// EXR is written.
+    #[arg(long)]
+    pub keep_journal: bool,
+    /// Replace an existing output that is not this job's image (another scene's or settings',
+    /// or a file tessera did not write). Without it such a file is never touched.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+/// The EXR to write, and the PNG preview beside it when the output is named `.png`. Any other
+/// extension is refused before anything renders.
+pub fn output_paths(
+    output: Option<PathBuf>,
+    scene_name: &str,
+) -> Result<(PathBuf, Option<PathBuf>)> {
+    let output = output.unwrap_or_else(|| PathBuf::from(format!("{scene_name}.exr")));
+    let extension = output
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match extension.as_deref() {
+        Some("exr") => Ok((output, None)),
+        Some("png") => Ok((output.with_extension("exr"), Some(output))),
+        _ => anyhow::bail!(
+            "-o {}: tessera writes OpenEXR: name the output NAME.exr, or NAME.png for a tone-mapped PNG preview beside NAME.exr",
+            output.display()
+        ),
+    }
 }
 
 impl StateArgs {
@@ -248,9 +277,27 @@ fn interrupts() -> watch::Receiver<u32> {
     rx
 }
 
-/// The end of a job in words and fields (`job.finished`, or `job.stopped` when interrupted).
+/// The end of a job in words and fields (`job.finished`, or `job.stopped` when interrupted;
+/// `job.already_complete` when the output held the finished image).
 fn print_summary(summary: &JobSummary, settings: &RenderSettings, (width, height): (u32, u32)) {
+    if summary.already_complete {
+        emit!(false, "job.already_complete", {
+            job_id = %summary.job_id,
+            output = %summary.output.display(),
+        }, "{} holds this image finished already ({} spp): nothing to do (--fresh renders it again)",
+            summary.output.display(), summary.samples_done / (width as u64 * height as u64).max(1));
+        return;
+    }
     let percent = 100.0 * summary.samples_done as f64 / summary.total_samples.max(1) as f64;
+    if !summary.complete && summary.samples_done == 0 {
+        emit!(true, "job.stopped", {
+            job_id = %summary.job_id,
+            output = %summary.output.display(),
+            samples_done = 0,
+            total = summary.total_samples,
+        }, "stopped before any sample was merged: no image written");
+        return;
+    }
     if !summary.complete {
         emit!(true, "job.stopped", {
             job_id = %summary.job_id,
@@ -307,7 +354,7 @@ pub fn render_embedded(
     settings: RenderSettings,
     plan: &PlanArgs,
     state: &StateArgs,
-    output: PathBuf,
+    (output, preview): (PathBuf, Option<PathBuf>),
     threads: usize,
     show_progress: bool,
 ) -> Result<JobSummary> {
@@ -334,6 +381,9 @@ pub fn render_embedded(
             checkpoint,
             token: None,
             tls: None,
+            overwrite: state.overwrite,
+            keep_journal: state.keep_journal,
+            preview,
         };
         // The embedded worker never sees Ctrl-C: the coordinator stops and writes the current
         // image; the worker goes with the process.
@@ -370,9 +420,7 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
     // Checked, never built: the coordinator does not render.
     let (bundle, scene) = crate::local::load_description(args.scene.as_deref())?;
     let settings = args.settings.apply(scene.settings);
-    let output = args
-        .output
-        .unwrap_or_else(|| PathBuf::from(format!("{}.exr", scene.name)));
+    let (output, preview) = output_paths(args.output, &scene.name)?;
     let rt = runtime()?;
     let console = Console::new(true, false);
     let summary = rt.block_on(async {
@@ -418,6 +466,9 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
             checkpoint,
             token,
             tls,
+            overwrite: args.state.overwrite,
+            keep_journal: args.state.keep_journal,
+            preview,
         };
         Ok::<_, anyhow::Error>(
             tessera_coordinator::run(listener, config, console.events(), interrupted()).await?,
@@ -502,7 +553,7 @@ pub fn render(
 ) -> Result<()> {
     let (bundle, scene) = crate::local::load_bundle_and_scene(scene_path)?;
     let settings = settings_args.apply(scene.settings);
-    let output = output.unwrap_or_else(|| PathBuf::from(format!("{}.exr", scene.name)));
+    let output = output_paths(output, &scene.name)?;
     let threads = threads.map_or_else(
         || std::thread::available_parallelism().map_or(1, |n| n.get()),
         |n| n as usize,

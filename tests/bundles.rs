@@ -45,6 +45,8 @@ fn farm_render(
     cache: &Path,
 ) -> (serde_json::Value, Vec<u8>) {
     let scene = scene.to_str().unwrap();
+    // Each run renders the job again: the last run's finished image would leave nothing to do.
+    let _ = std::fs::remove_file(dir.join("farm.exr"));
     let (c, url) = coordinator(
         dir,
         &[

@@ -101,13 +101,14 @@ fn the_default_render_needs_no_flags() {
     );
     assert!(image.samples.unwrap().iter().all(|&n| n == 2));
     assert!(image.variance.is_some());
-    // Nothing but the output and its journal folder is left (no temporary file).
+    // Nothing but the output is left: no temporary file, no lock, and the journal of the
+    // finished job is removed.
     let mut left: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     left.sort();
-    assert_eq!(left, ["cornell-box.exr", "cornell-box.exr.tessera"]);
+    assert_eq!(left, ["cornell-box.exr"]);
 }
 
 #[test]

@@ -313,9 +313,12 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
         checkpoint: None,
         token: Some("fuzz-token".into()),
         tls: None,
+        overwrite: false,
+        keep_journal: false,
+        preview: None,
     };
     let rt = tokio::runtime::Runtime::new().unwrap();
-    let runs = rt.block_on(async {
+    let (runs, merged) = rt.block_on(async {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let url = format!("http://{}", listener.local_addr().unwrap());
         let coordinator =
@@ -429,7 +432,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
         let _ = stop.send(());
         let summary = serving.await.unwrap().unwrap();
         assert!(!summary.complete);
-        runs
+        (runs, summary.samples_done)
     });
     let _ = std::panic::take_hook();
     assert_eq!(
@@ -437,8 +440,15 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
         0,
         "the service panicked"
     );
-    let image = tessera_job::exr::read_rgb(&dir.path().join("fuzz.exr")).unwrap();
-    assert!(image.rgb.iter().flatten().all(|v| v.is_finite()));
-    eprintln!("rpc messages: {runs} inputs");
+    // The image written at shutdown is finite; with no sample merged none is written (an
+    // image of nothing would replace what was there with black).
+    let out = dir.path().join("fuzz.exr");
+    if merged > 0 {
+        let image = tessera_job::exr::read_rgb(&out).unwrap();
+        assert!(image.rgb.iter().flatten().all(|v| v.is_finite()));
+    } else {
+        assert!(!out.exists(), "an image with no sample in it was written");
+    }
+    eprintln!("rpc messages: {runs} inputs, {merged} samples merged");
     assert!(runs > 1000);
 }

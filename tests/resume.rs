@@ -112,9 +112,37 @@ fn more_samples_later_equal_rendering_them_in_one_go() {
     let dir = TempDir::new("morespp");
     let scene = cornell_in(&dir);
     let scene = scene.to_str().unwrap();
+    // Without --keep-journal the finished job's journal is removed: more samples are refused
+    // (they would start from nothing), and the same command again has nothing to do.
     let (ok, log) = render(dir.path(), &[scene, "--spp", "64", "-o", "grow.exr"]);
     assert!(ok, "{log}");
-    let grown = render_events(dir.path(), &[scene, "--spp", "256", "-o", "grow.exr"]);
+    assert!(!dir.path().join("grow.exr.tessera").exists());
+    let (ok, log) = render(dir.path(), &[scene, "--spp", "256", "-o", "grow.exr"]);
+    assert!(!ok && log.contains("--keep-journal"), "{log}");
+    let again = render_events(dir.path(), &[scene, "--spp", "64", "-o", "grow.exr"]);
+    assert!(
+        again.ok && again.event("job.already_complete").is_some(),
+        "{}",
+        again.text()
+    );
+    // With it, the same image grows.
+    let (ok, log) = render(
+        dir.path(),
+        &[
+            scene,
+            "--spp",
+            "64",
+            "--fresh",
+            "--keep-journal",
+            "-o",
+            "grow.exr",
+        ],
+    );
+    assert!(ok, "{log}");
+    let grown = render_events(
+        dir.path(),
+        &[scene, "--spp", "256", "--keep-journal", "-o", "grow.exr"],
+    );
     assert!(grown.ok, "{}", grown.text());
     assert_eq!(
         grown.event("job.finished").unwrap()["resumed_batches"],
@@ -141,7 +169,11 @@ fn an_edited_scene_or_setting_is_refused() {
     let dir = TempDir::new("edited");
     let scene = cornell_in(&dir);
     let s = scene.to_str().unwrap();
-    let (ok, log) = render(dir.path(), &[s, "--spp", "4", "-o", "out.exr"]);
+    // The journal kept: the edits below are checked against it.
+    let (ok, log) = render(
+        dir.path(),
+        &[s, "--spp", "4", "--keep-journal", "-o", "out.exr"],
+    );
     assert!(ok, "{log}");
     let mtl = dir.path().join("cornell-box.mtl");
     let text = std::fs::read_to_string(&mtl)
@@ -171,8 +203,18 @@ fn an_edited_scene_or_setting_is_refused() {
         !ok && log.contains("light_sampler: power (journal) → uniform (now)"),
         "{log}"
     );
+    // --fresh starts the job over, but the image there is the old scene's: replacing it
+    // takes --overwrite.
     let (ok, log) = render(dir.path(), &[s, "--spp", "8", "--fresh", "-o", "out.exr"]);
-    assert!(ok, "--fresh starts over: {log}");
+    assert!(
+        !ok && log.contains("holds another image") && log.contains("--overwrite"),
+        "{log}"
+    );
+    let (ok, log) = render(
+        dir.path(),
+        &[s, "--spp", "8", "--fresh", "--overwrite", "-o", "out.exr"],
+    );
+    assert!(ok, "--fresh --overwrite starts over: {log}");
 }
 
 /// Run a coordinator until the journal holds a few batch records, then SIGKILL it.

@@ -145,7 +145,7 @@ pub enum JournalError {
     #[error("journal {path}: {message}")]
     Corrupt { path: String, message: String },
     #[error(
-        "journal {path} belongs to another job ({}); rerun with the same scene and settings, or --fresh to start over",
+        "journal {path} belongs to another job ({}); rerun with the same scene and settings, or --fresh to start over (and --overwrite to replace that job's image)",
         .differences.join("; ")
     )]
     OtherJob {
@@ -282,6 +282,21 @@ impl Journal {
         }
     }
 
+    /// Remove the journal from `dir` (a job complete, its EXR written), and `dir` itself if
+    /// nothing else is left in it (a kept token stays, and with it the folder).
+    pub fn remove(dir: &Path) -> Result<(), JournalError> {
+        for name in [JOURNAL_FILE, ".gitignore"] {
+            match std::fs::remove_file(dir.join(name)) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(Self::io(dir)(e)),
+            }
+        }
+        // Fails, as it should, when the folder still holds something.
+        let _ = std::fs::remove_dir(dir);
+        Ok(())
+    }
+
     /// Open (or create) the journal in `dir` for a job whose film is `empty` (its size and
     /// tiles). With `fresh`, any existing journal is discarded. Returns what it held.
     pub fn open(
@@ -291,6 +306,12 @@ impl Journal {
         fresh: bool,
     ) -> Result<(Journal, Option<Recovered>), JournalError> {
         std::fs::create_dir_all(dir).map_err(Self::io(dir))?;
+        // The folder is the job's working state, never something to commit.
+        let ignore = dir.join(".gitignore");
+        if !ignore.exists() {
+            std::fs::write(&ignore, "# tessera's journal of a render in progress\n*\n")
+                .map_err(Self::io(dir))?;
+        }
         let path = Self::path(dir);
         if fresh {
             match std::fs::remove_file(&path) {

@@ -11,6 +11,7 @@ pub mod events;
 pub mod job;
 pub mod journal;
 mod listener;
+pub mod output;
 mod service;
 
 use std::collections::HashSet;
@@ -57,6 +58,13 @@ pub struct JobConfig {
     pub token: Option<String>,
     /// TLS certificate chain and private key (PEM); `None`: plain HTTP/2.
     pub tls: Option<(Vec<u8>, Vec<u8>)>,
+    /// Replace an existing output that is not this job's image.
+    pub overwrite: bool,
+    /// Keep the journal once the job is complete (to add samples later); by default it is
+    /// removed when the final EXR is written.
+    pub keep_journal: bool,
+    /// Also write a tone-mapped PNG preview here, whenever the EXR is written.
+    pub preview: Option<PathBuf>,
 }
 
 impl JobConfig {
@@ -135,6 +143,8 @@ pub struct JobSummary {
     pub counters: JobCounters,
     pub stats: PathStats,
     pub output: PathBuf,
+    /// The output held this job's complete image already: nothing was rendered or written.
+    pub already_complete: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -239,19 +249,35 @@ fn resume(
 async fn checkpoint(
     state: &Mutex<JobState>,
     journal: Option<&JournalWriter>,
-    output: &std::path::Path,
+    config: &JobConfig,
+    image_id: &str,
 ) -> Result<(), CoordinatorError> {
-    let (film, compacted) = {
+    let (film, compacted, samples) = {
         let s = state.lock().expect("state lock");
         let film = s.film().clone();
         // Queued under the lock: every append before it is in the snapshot, none after.
         let compacted = journal.map(|j| j.queue_compact(film.clone(), s.coverage()));
-        (film, compacted)
+        (film, compacted, s.counters().samples_merged)
     };
-    let output = output.to_path_buf();
-    tokio::task::spawn_blocking(move || exr::write_film(&output, &film))
+    // An image with no sample in it says nothing: it is not written (and does not replace
+    // whatever was there).
+    if samples > 0 {
+        let output = config.output.clone();
+        let preview = config.preview.clone();
+        let stamp = exr::Stamp {
+            image_id: image_id.to_string(),
+            samples,
+        };
+        tokio::task::spawn_blocking(move || {
+            exr::write_film(&output, &film, &stamp)?;
+            if let Some(png) = preview {
+                tessera_job::preview::write_png(&png, &film)?;
+            }
+            Ok::<_, exr::ExrError>(())
+        })
         .await
         .map_err(|e| std::io::Error::other(e.to_string()))??;
+    }
     if let Some(wait) = compacted {
         wait.await
             .unwrap_or_else(|_| Err("the journal thread is gone".into()))
@@ -291,6 +317,10 @@ pub struct Coordinator {
     resumed_batches: u64,
     events: Events,
     start: Instant,
+    /// The output's lock, held until the job is served.
+    lock: output::OutputLock,
+    /// The output held this job's complete image already (its samples).
+    already_complete: Option<u64>,
 }
 
 impl Coordinator {
@@ -306,7 +336,10 @@ impl Coordinator {
             config.settings.spp,
             config.batch_spp,
         );
+        // Before the journal is opened: two runs of one output must not share it.
+        let lock = output::lock(&config.output).map_err(CoordinatorError::Config)?;
         let (journal, film, merged_before) = resume(&config, &spec, &mut plan, &events)?;
+        let already_complete = replaces(&config, &spec, film.samples())?;
         let state = Arc::new(Mutex::new(JobState::new(plan, film, &merged_before)));
         Ok(Coordinator {
             journal: journal.map(JournalWriter::start),
@@ -316,6 +349,8 @@ impl Coordinator {
             state,
             events,
             start,
+            lock,
+            already_complete,
         })
     }
 
@@ -341,7 +376,24 @@ impl Coordinator {
             resumed_batches,
             events,
             start,
+            lock,
+            already_complete,
         } = self;
+        if let Some(samples) = already_complete {
+            let s = state.lock().expect("state lock");
+            return Ok(JobSummary {
+                job_id: spec.id(),
+                complete: true,
+                seconds: 0.0,
+                resumed_batches,
+                samples_done: samples,
+                total_samples: s.total_samples(),
+                counters: s.counters(),
+                stats: s.stats(),
+                output: config.output,
+                already_complete: true,
+            });
+        }
         let failure = Arc::new(Mutex::new(None::<String>));
         let merged = Arc::new(tokio::sync::Notify::new());
         let bundle_hash = spec.bundle_hash;
@@ -443,7 +495,7 @@ impl Coordinator {
                     if let (Some(at), Some(every)) = (next_checkpoint, config.checkpoint)
                         && Instant::now() >= at
                     {
-                        if let Err(e) = checkpoint(&state, journal.as_ref(), &config.output).await {
+                        if let Err(e) = checkpoint(&state, journal.as_ref(), &config, &spec.image_id()).await {
                             break Err(e);
                         }
                         next_checkpoint = Some(Instant::now() + every);
@@ -462,7 +514,7 @@ impl Coordinator {
             }
         };
         // The final image, or on shutdown the current one; the journal compacted either way.
-        let written = checkpoint(&state, journal.as_ref(), &config.output).await;
+        let written = checkpoint(&state, journal.as_ref(), &config, &spec.image_id()).await;
         if written.is_ok() && complete {
             // Keep answering for a moment so connected workers learn that the job is done.
             let deadline = Instant::now() + DONE_GRACE;
@@ -475,6 +527,13 @@ impl Coordinator {
             .await
             .map_err(|e| std::io::Error::other(e.to_string()))??;
         written?;
+        if complete && !config.keep_journal {
+            drop(journal);
+            if let Some(dir) = &config.state_dir {
+                Journal::remove(dir)?;
+            }
+        }
+        drop(lock);
         let s = state.lock().expect("state lock");
         Ok(JobSummary {
             job_id: spec.id(),
@@ -486,7 +545,46 @@ impl Coordinator {
             counters: s.counters(),
             stats: s.stats(),
             output: config.output,
+            already_complete: false,
         })
+    }
+}
+
+/// Decide about an image already at the output, given the samples the journal brought back:
+/// go on (`None`), or there is nothing to do (`Some(samples)`: this job's complete image), or
+/// refuse (an image this run would replace without being asked to).
+fn replaces(
+    config: &JobConfig,
+    spec: &JobSpec,
+    resumed_samples: u64,
+) -> Result<Option<u64>, CoordinatorError> {
+    let shown = config.output.display();
+    let total = config.width as u64 * config.height as u64 * config.settings.spp as u64;
+    match output::existing(&config.output, &spec.image_id()) {
+        output::Existing::Nothing => Ok(None),
+        output::Existing::Other(why) if !config.overwrite => {
+            Err(CoordinatorError::Config(format!(
+                "{shown} exists and {why}: choose another -o, or pass --overwrite to replace it"
+            )))
+        }
+        output::Existing::Other(_) => Ok(None),
+        output::Existing::Ours { .. }
+            if resumed_samples > 0 || config.fresh || config.overwrite =>
+        {
+            Ok(None)
+        }
+        output::Existing::Ours { samples } if samples >= total => Ok(Some(samples)),
+        output::Existing::Ours { samples } => {
+            let percent = 100.0 * samples as f64 / total.max(1) as f64;
+            let why = if config.state_dir.is_some() {
+                "its journal is gone (a job's journal is removed once it completes; --keep-journal keeps it to add samples later)"
+            } else {
+                "no journal continues it (--no-journal)"
+            };
+            Err(CoordinatorError::Config(format!(
+                "{shown} holds this job's image at {percent:.1} % of the samples asked for, and {why}: pass --fresh to render it again from the start, or choose another -o"
+            )))
+        }
     }
 }
 

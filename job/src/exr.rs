@@ -59,11 +59,51 @@ pub fn write_atomically(
     result
 }
 
-/// Write the film's means, variance of the mean and sample counts to `path`, atomically.
+/// Which job wrote an image, and how far it had come: kept in the EXR's header (one text
+/// attribute `tessera`: `image ID samples N`), so that a later run knows whether the file is its
+/// own. One attribute, because the EXR writer orders several by a hash map: the bytes would
+/// differ from run to run.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Stamp {
+    /// The image's id ([`crate::JobSpec::image_id`]: the job's, less how it was cut up).
+    pub image_id: String,
+    /// Samples merged into the image (all pixels together).
+    pub samples: u64,
+}
+
+const STAMP: &str = "tessera";
+
+/// The stamp in the EXR at `path`, read from its header only; `None` if the file has none
+/// (not written by tessera, or by a version before stamps).
+pub fn read_stamp(path: &Path) -> std::result::Result<Option<Stamp>, ExrError> {
+    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| ExrError::Format {
+        path: path.display().to_string(),
+        message: format!("not a readable OpenEXR file ({e})"),
+    })?;
+    let Some(header) = meta.headers.first() else {
+        return Ok(None);
+    };
+    let Some(AttributeValue::Text(text)) = header.own_attributes.other.get(&Text::from(STAMP))
+    else {
+        return Ok(None);
+    };
+    let text = text.to_string();
+    let words: Vec<&str> = text.split_whitespace().collect();
+    Ok(match words[..] {
+        ["image", image_id, "samples", samples] => samples.parse().ok().map(|samples| Stamp {
+            image_id: image_id.to_string(),
+            samples,
+        }),
+        _ => None,
+    })
+}
+
+/// Write the film's means, variance of the mean and sample counts to `path`, atomically,
+/// stamped with the job that wrote it.
 ///
 /// Streamed: each block of lines is computed from the film's sums as the encoder reaches it,
 /// so writing holds no image-sized buffer besides the film itself.
-pub fn write_film(path: &Path, film: &Film) -> std::result::Result<(), ExrError> {
+pub fn write_film(path: &Path, film: &Film, stamp: &Stamp) -> std::result::Result<(), ExrError> {
     let shown = path.display().to_string();
     let (w, h) = (film.width as usize, film.height as usize);
     let channels = SpecificChannels::build()
@@ -82,12 +122,13 @@ pub fn write_film(path: &Path, film: &Film) -> std::result::Result<(), ExrError>
             let count = p.count.min(u32::MAX as u64) as u32;
             (m[0], m[1], m[2], v[0], v[1], v[2], count)
         });
-    let layer = Layer::new(
-        (w, h),
-        LayerAttributes::default(),
-        Encoding::SMALL_LOSSLESS,
-        channels,
+    let mut attributes = LayerAttributes::default();
+    let value = format!("image {} samples {}", stamp.image_id, stamp.samples);
+    attributes.other.insert(
+        Text::from(STAMP),
+        AttributeValue::Text(Text::from(value.as_str())),
     );
+    let layer = Layer::new((w, h), attributes, Encoding::SMALL_LOSSLESS, channels);
     let image = Image::from_layer(layer);
     write_atomically(path, |out| {
         image
@@ -193,7 +234,13 @@ mod tests {
         };
         film.add_tile(&whole, &sums);
         let path = dir.join("out.exr");
-        write_film(&path, &film).unwrap();
+        assert_eq!(read_stamp(&path).ok(), None, "no file yet: an error");
+        let stamp = Stamp {
+            image_id: "0123abcd".into(),
+            samples: 24,
+        };
+        write_film(&path, &film, &stamp).unwrap();
+        assert_eq!(read_stamp(&path).unwrap(), Some(stamp));
         let back = read_rgb(&path).unwrap();
         assert_eq!((back.width, back.height), (3, 2));
         assert_eq!(back.rgb[4], [4.0, 1.5, 0.25]);

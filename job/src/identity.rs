@@ -49,6 +49,25 @@ impl JobSpec {
         ]
     }
 
+    /// The id of the image the job makes: [`id`](Self::id) without the tile size and the batch
+    /// length, which change how the work is cut but not one bit of the result. An EXR is
+    /// stamped with it, so that a farm and `tessera render` of the same image agree byte for
+    /// byte, and a later run can tell its own image from another.
+    pub fn image_id(&self) -> String {
+        let mut h = Sha256::new();
+        h.update(b"tessera-image-v1");
+        for (name, value) in self.identity() {
+            if matches!(name, "tile" | "batch_spp") {
+                continue;
+            }
+            for part in [name.as_bytes(), value.as_bytes()] {
+                h.update((part.len() as u64).to_le_bytes());
+                h.update(part);
+            }
+        }
+        hex(&h.finalize()[..12])
+    }
+
     /// The job's id: the first 12 bytes, in hex, of a hash of [`identity`](Self::identity).
     pub fn id(&self) -> String {
         let mut h = Sha256::new();
@@ -150,6 +169,17 @@ mod tests {
         for c in &changed {
             assert_ne!(a.id(), c.id(), "{c:?}");
         }
+        // The image: the same whatever the tile and the batch (the last two), and never the
+        // job's id.
+        let (cut, image) = changed.split_at(changed.len() - 2);
+        for c in cut {
+            assert_ne!(a.image_id(), c.image_id(), "{c:?}");
+        }
+        for c in image {
+            assert_eq!(a.image_id(), c.image_id(), "{c:?}");
+        }
+        assert_eq!(a.image_id(), more_samples.image_id());
+        assert_ne!(a.image_id(), a.id());
         assert_eq!(a.id().len(), 24);
         assert_eq!(a.identity()[0].1, ESTIMATOR_VERSION.to_string());
     }

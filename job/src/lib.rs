@@ -14,6 +14,7 @@ pub mod exr;
 pub mod film;
 pub mod identity;
 pub mod plan;
+pub mod preview;
 pub mod settings;
 pub mod stats;
 pub mod sums;

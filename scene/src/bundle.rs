@@ -10,6 +10,23 @@ use tessera_job::bundle::MAX_BUNDLE_BYTES;
 
 use crate::error::SceneError;
 
+/// A scene's name (its default output is `<name>.exr`): the file's stem, or for the usual
+/// `scene.toml` its folder's name, so that scenes in different folders do not share an output.
+fn scene_name_of(scene_path: &Path, dir: &Path) -> String {
+    let stem = scene_path
+        .file_stem()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".to_string());
+    if stem != "scene" {
+        return stem;
+    }
+    std::fs::canonicalize(dir)
+        .ok()
+        .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .filter(|n| !n.is_empty())
+        .unwrap_or(stem)
+}
+
 /// The name the embedded default scene goes by (its output is `<name>.exr`).
 pub const DEFAULT_SCENE_NAME: &str = "cornell-box";
 
@@ -51,10 +68,7 @@ pub fn read(scene_path: &Path) -> Result<Bundle, SceneError> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .ok_or_else(|| SceneError::new(&shown, "not a file name"))?;
-    let name = scene_path
-        .file_stem()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "scene".to_string());
+    let name = scene_name_of(scene_path, &dir);
     let mut bundle = Bundle {
         name,
         scene_file: scene_name.clone(),
@@ -230,6 +244,22 @@ mod tests {
         let e = read(&scene_dir.join("scene.toml")).unwrap_err();
         assert!(e.message.contains("symlink"), "{e}");
         std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn a_scene_toml_is_named_after_its_folder() {
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let named = |p: &str| read(&repo.join(p)).unwrap().name;
+        assert_eq!(named("scenes/cornell-box/scene.toml"), "cornell-box");
+        assert_eq!(named("scenes/hard/far/scene.toml"), "far");
+        assert_eq!(named("scenes/hard/grazing/plane.toml"), "plane");
+        // A relative path with no folder part: the current folder's name.
+        let here = std::fs::canonicalize(".").unwrap();
+        let expected = here.file_name().unwrap().to_string_lossy().into_owned();
+        assert_eq!(
+            scene_name_of(Path::new("scene.toml"), Path::new(".")),
+            expected
+        );
     }
 
     #[test]
