@@ -380,6 +380,13 @@ impl Coordinator {
             already_complete,
         } = self;
         if let Some(samples) = already_complete {
+            // Opening found nothing to continue, so its journal holds only a header: it goes as
+            // a finished job's does.
+            drop(journal);
+            if let (false, Some(dir)) = (config.keep_journal, &config.state_dir) {
+                Journal::remove(dir)?;
+            }
+            drop(lock);
             let s = state.lock().expect("state lock");
             return Ok(JobSummary {
                 job_id: spec.id(),
@@ -449,6 +456,11 @@ impl Coordinator {
         let mut builder = tonic::transport::Server::builder()
             .concurrency_limit_per_connection(64)
             .max_concurrent_streams(Some(128))
+            // HTTP/2 flow-control windows sized by the measured bandwidth-delay product: the
+            // default 64 KiB window caps a worker 500 ms away at 128 KiB/s of results (about
+            // one tile's sums a second), while a fixed large window would let every
+            // connection buffer that much.
+            .http2_adaptive_window(Some(true))
             .timeout(Duration::from_secs(60));
         let router = builder.add_service(server);
         let until_stopped = async {

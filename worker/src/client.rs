@@ -76,6 +76,9 @@ pub(crate) async fn connect(
     let channel = endpoint
         .connect_timeout(Duration::from_secs(3))
         .tcp_nodelay(true)
+        // Windows that grow to the link's bandwidth-delay product (the bundle comes this way;
+        // the default 64 KiB caps a slow link at 64 KiB a round trip).
+        .http2_adaptive_window(true)
         .connect()
         .await
         .map_err(|e| explain(url, &causes(&e)))?;

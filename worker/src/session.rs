@@ -28,8 +28,11 @@ pub const HEARTBEAT: Duration = Duration::from_secs(1);
 /// concurrent requests a connection. The coordinator acknowledges a result once its journal
 /// holds it durably, and groups those syncs (up to 0.1 s apart), so a fast worker needs many.
 const MAX_SUBMITS_IN_FLIGHT: usize = 64;
-/// Work kept in hand beyond what is rendering, at the measured throughput.
+/// Work kept in hand beyond what is rendering, at the measured throughput, on top of two round
+/// trips to the coordinator (see [`RoundTrip::ahead`]).
 const AHEAD: Duration = Duration::from_millis(500);
+/// The most work kept in hand for a slow link, whatever its round trip.
+const MOST_AHEAD: Duration = Duration::from_secs(20);
 /// How long a finished batch may wait for others to share its submission (one call for a few
 /// batches spares the per-call costs on both sides). Nothing waits once nothing is rendering.
 const SUBMIT_DELAY: Duration = Duration::from_millis(100);
@@ -71,6 +74,31 @@ impl Throughput {
 
     fn rate(&self) -> f64 {
         self.per_thread * self.threads as f64
+    }
+}
+
+/// The round trip to the coordinator (a lease or heartbeat call, start to reply), smoothed:
+/// on a slow link the worker asks for its next work that much earlier, so that its threads do
+/// not wait for the network.
+#[derive(Default)]
+struct RoundTrip {
+    secs: f64,
+}
+
+impl RoundTrip {
+    fn record(&mut self, took: Duration) {
+        let t = took.as_secs_f64();
+        self.secs = if self.secs == 0.0 {
+            t
+        } else {
+            0.8 * self.secs + 0.2 * t
+        };
+    }
+
+    /// How far ahead of the render threads to keep work: [`AHEAD`] plus two round trips (the
+    /// lease that asks for it, and one lost or slowed on the way), at most [`MOST_AHEAD`].
+    fn ahead(&self) -> Duration {
+        (AHEAD + Duration::from_secs_f64(2.0 * self.secs)).min(MOST_AHEAD)
     }
 }
 
@@ -170,42 +198,35 @@ impl Session {
         let mut pending_since = Instant::now();
         let mut heartbeat = tokio::time::interval(HEARTBEAT);
         heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut round_trip = RoundTrip::default();
+        // The heartbeat in flight (one at a time, off the loop: a slow link must not stall it).
+        let mut beats: tokio::task::JoinSet<(Duration, Result<bool, tonic::Status>)> =
+            tokio::task::JoinSet::new();
+        let mut leasing: tokio::task::JoinSet<(
+            Duration,
+            Result<tessera_proto::LeaseReply, tonic::Status>,
+        )> = tokio::task::JoinSet::new();
         loop {
-            // Keep about AHEAD of work in hand beyond what is rendering.
+            // Keep work in hand beyond what is rendering: enough to cover the round trip.
             let want_more = if throughput.rate() > 0.0 {
-                (in_flight_samples as f64) < throughput.rate() * AHEAD.as_secs_f64()
+                (in_flight_samples as f64) < throughput.rate() * round_trip.ahead().as_secs_f64()
             } else {
                 in_flight < self.threads
             };
-            if !finishing && want_more && Instant::now() >= next_lease {
+            // Lease off the loop too (one call at a time): on a slow link, results must keep
+            // flowing out while the next work is on its way in.
+            if !finishing && want_more && leasing.is_empty() && Instant::now() >= next_lease {
                 let request = LeaseRequest {
                     worker_id: self.worker_id.clone(),
                     samples_per_second: throughput.rate(),
                     batches_in_hand: in_flight as u32,
                 };
-                let reply = match self.client.lease(request).await {
-                    Ok(r) => r.into_inner(),
-                    Err(s) => return SessionEnd::Lost(s.message().to_string()),
-                };
-                if reply.job_done {
-                    return SessionEnd::Done;
-                }
-                if reply.batches.is_empty() {
-                    next_lease =
-                        Instant::now() + Duration::from_millis(reply.retry_after_ms.max(10) as u64);
-                }
-                for b in &reply.batches {
-                    let work = match self.check_batch(b) {
-                        Ok(w) => w,
-                        Err(e) => {
-                            (self.events)(Event::BadBatch { message: e });
-                            continue;
-                        }
-                    };
-                    in_flight += 1;
-                    in_flight_samples += work.sample_count();
-                    self.spawn(work, &tx);
-                }
+                let mut client = self.client.clone();
+                leasing.spawn(async move {
+                    let asked = Instant::now();
+                    let reply = client.lease(request).await;
+                    (asked.elapsed(), reply.map(|r| r.into_inner()))
+                });
             }
             let send_now = !pending.is_empty()
                 && (in_flight == 0
@@ -239,9 +260,11 @@ impl Session {
                 Some(result) = rx.recv() => {
                     in_flight -= 1;
                     in_flight_samples -= result.samples;
-                    // With fewer in hand the coordinator may have backups for us now: an empty
-                    // reply's wait ends when a batch does.
-                    next_lease = next_lease.min(Instant::now());
+                    // About to idle, the coordinator may have backups for us now: an empty
+                    // reply's wait ends when a thread runs out of work.
+                    if in_flight <= self.threads {
+                        next_lease = next_lease.min(Instant::now());
+                    }
                     let (sums, stats) = match result.sums {
                         Ok(x) => x,
                         Err(panic) => {
@@ -277,10 +300,57 @@ impl Session {
                 }
                 _ = tokio::time::sleep_until((pending_since + SUBMIT_DELAY).into()), if !pending.is_empty() && submits.len() < MAX_SUBMITS_IN_FLIGHT => {}
                 _ = heartbeat.tick() => {
-                    match self.client.heartbeat(HeartbeatRequest { worker_id: self.worker_id.clone() }).await {
-                        Ok(r) if r.get_ref().job_done => return SessionEnd::Done,
-                        Ok(_) => {}
-                        Err(s) => return SessionEnd::Lost(s.message().to_string()),
+                    if beats.is_empty() {
+                        let mut client = self.client.clone();
+                        let request = HeartbeatRequest { worker_id: self.worker_id.clone() };
+                        beats.spawn(async move {
+                            let sent = Instant::now();
+                            let reply = client.heartbeat(request).await;
+                            (sent.elapsed(), reply.map(|r| r.get_ref().job_done))
+                        });
+                    }
+                }
+                Some(leased) = leasing.join_next(), if !leasing.is_empty() => {
+                    let reply = match leased {
+                        Ok((took, Ok(reply))) => {
+                            round_trip.record(took);
+                            reply
+                        }
+                        Ok((_, Err(s))) => return SessionEnd::Lost(s.message().to_string()),
+                        Err(e) => return SessionEnd::Lost(format!("a lease task failed: {e}")),
+                    };
+                    if reply.job_done {
+                        return SessionEnd::Done;
+                    }
+                    if reply.batches.is_empty() {
+                        next_lease = Instant::now()
+                            + Duration::from_millis(reply.retry_after_ms.max(10) as u64);
+                    }
+                    // Interrupted meanwhile: these are not rendered (leaving gives them back).
+                    let batches = if finishing { &[][..] } else { &reply.batches[..] };
+                    for b in batches {
+                        let work = match self.check_batch(b) {
+                            Ok(w) => w,
+                            Err(e) => {
+                                (self.events)(Event::BadBatch { message: e });
+                                continue;
+                            }
+                        };
+                        in_flight += 1;
+                        in_flight_samples += work.sample_count();
+                        self.spawn(work, &tx);
+                    }
+                }
+                Some(beat) = beats.join_next(), if !beats.is_empty() => {
+                    match beat {
+                        Ok((took, Ok(done))) => {
+                            round_trip.record(took);
+                            if done {
+                                return SessionEnd::Done;
+                            }
+                        }
+                        Ok((_, Err(s))) => return SessionEnd::Lost(s.message().to_string()),
+                        Err(e) => return SessionEnd::Lost(format!("a heartbeat task failed: {e}")),
                     }
                 }
                 changed = interrupts.changed() => {
@@ -310,5 +380,23 @@ fn describe(batches: &[BatchSums]) -> String {
             b.pass
         ),
         [] => "an empty submission".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn work_in_hand_covers_the_round_trip() {
+        let mut rtt = RoundTrip::default();
+        assert_eq!(rtt.ahead(), AHEAD);
+        rtt.record(Duration::from_millis(500));
+        assert_eq!(rtt.ahead(), AHEAD + Duration::from_secs(1));
+        // Smoothed: one fast reply does not undo a slow link.
+        rtt.record(Duration::from_millis(0));
+        assert_eq!(rtt.ahead(), AHEAD + Duration::from_millis(800));
+        rtt.record(Duration::from_secs(60));
+        assert_eq!(rtt.ahead(), MOST_AHEAD);
     }
 }
