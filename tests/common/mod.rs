@@ -200,7 +200,13 @@ pub struct Proc {
 impl Proc {
     /// `tessera ARGS --log-format json` in `dir`.
     pub fn start(args: &[&str], dir: &Path) -> Proc {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_tessera"))
+        Proc::start_program(env!("CARGO_BIN_EXE_tessera"), args, dir)
+    }
+
+    /// `PROGRAM ARGS --log-format json` in `dir`: tessera run through another program that
+    /// execs it (`ip netns exec NS tessera …`).
+    pub fn start_program(program: &str, args: &[&str], dir: &Path) -> Proc {
+        let mut child = Command::new(program)
             .args(args)
             .args(["--log-format", "json"])
             // Workers' default chunk cache: inside the test's folder, never the user's.
