@@ -138,30 +138,25 @@ fn a_png_output_is_a_preview_beside_the_exr() {
     }
 }
 
+/// Wait (at most 30 s) for `path` to appear.
+fn wait_for(path: &Path, or_else: &str) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !path.exists() {
+        assert!(Instant::now() < deadline, "{or_else}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 #[test]
 fn a_second_run_of_one_output_is_refused_while_the_first_runs() {
     let dir = TempDir::new("lock");
     // Long enough to be running when the second starts; killed at the end of the test.
     let mut first = Proc::start(&["render", "--spp", "100000", "-o", "busy.exr"], dir.path());
     let lock = dir.path().join("busy.exr.lock");
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while !lock.exists() {
-        assert!(
-            Instant::now() < deadline,
-            "the first render never locked its output"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for(&lock, "the first render never locked its output");
     // Its journal folder tells git to leave it alone.
     let ignore = dir.path().join("busy.exr.tessera/.gitignore");
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while !ignore.exists() {
-        assert!(
-            Instant::now() < deadline,
-            "no .gitignore in the journal folder"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for(&ignore, "no .gitignore in the journal folder");
     assert_eq!(
         std::fs::read_to_string(&ignore).unwrap().lines().last(),
         Some("*")

@@ -27,12 +27,7 @@ impl Drop for OutputLock {
 
 /// The lock file of `output`.
 pub fn lock_path(output: &Path) -> PathBuf {
-    let mut name = output
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
-    name.push(".lock");
-    output.with_file_name(name)
+    crate::beside(output, ".lock")
 }
 
 /// Check that `output` can be written (a file, in a folder that exists and takes new files)
