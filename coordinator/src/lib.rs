@@ -119,17 +119,7 @@ pub fn persistent_token(state_dir: &std::path::Path) -> std::io::Result<(String,
 
 /// The default state folder of an output: `OUT.exr.tessera/` beside it.
 pub fn default_state_dir(output: &std::path::Path) -> PathBuf {
-    beside(output, ".tessera")
-}
-
-/// `OUT.exr` + `suffix`, in the output's folder.
-pub(crate) fn beside(output: &std::path::Path, suffix: &str) -> PathBuf {
-    let mut name = output
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
-    name.push(suffix);
-    output.with_file_name(name)
+    output::beside(output, ".tessera")
 }
 
 /// What a run did.

@@ -27,7 +27,17 @@ impl Drop for OutputLock {
 
 /// The lock file of `output`.
 pub fn lock_path(output: &Path) -> PathBuf {
-    crate::beside(output, ".lock")
+    beside(output, ".lock")
+}
+
+/// `OUT.exr` + `suffix`, in the output's folder (its lock, its journal's folder).
+pub(crate) fn beside(output: &Path, suffix: &str) -> PathBuf {
+    let mut name = output
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(suffix);
+    output.with_file_name(name)
 }
 
 /// Check that `output` can be written (a file, in a folder that exists and takes new files)
