@@ -162,11 +162,7 @@ fn a_farm_across_namespaces_survives_faults_and_gives_the_same_bytes() {
         return;
     };
     let dir = TempDir::new("multihost");
-    let cert =
-        rcgen::generate_simple_self_signed(vec!["10.77.0.10".to_string(), "10.77.0.1".to_string()])
-            .unwrap();
-    std::fs::write(dir.path().join("cert.pem"), cert.cert.pem()).unwrap();
-    std::fs::write(dir.path().join("key.pem"), cert.signing_key.serialize_pem()).unwrap();
+    self_signed_tls(dir.path(), &["10.77.0.10", "10.77.0.1"]);
     let spp = "768";
     let coordinator_args = [
         "coordinator",

@@ -239,11 +239,7 @@ fn a_non_loopback_listener_generates_a_token_and_refuses_tokenless_workers() {
 #[test]
 fn tls_workers_render_the_same_bytes() {
     let dir = TempDir::new("tls");
-    let cert =
-        rcgen::generate_simple_self_signed(vec!["localhost".to_string(), "127.0.0.1".to_string()])
-            .unwrap();
-    std::fs::write(dir.path().join("cert.pem"), cert.cert.pem()).unwrap();
-    std::fs::write(dir.path().join("key.pem"), cert.signing_key.serialize_pem()).unwrap();
+    self_signed_tls(dir.path(), &["localhost", "127.0.0.1"]);
     let (c, url) = coordinator(
         dir.path(),
         &[
@@ -287,11 +283,11 @@ fn tls_workers_render_the_same_bytes() {
 #[test]
 fn tls_and_url_mistakes_are_named_on_both_sides() {
     let dir = TempDir::new("tls-mistakes");
+    self_signed_tls(dir.path(), &["localhost", "127.0.0.1"]);
+    // Another authority with the same subject: its certificate is what a worker trusts by
+    // mistake.
     let names = vec!["localhost".to_string(), "127.0.0.1".to_string()];
-    let cert = rcgen::generate_simple_self_signed(names.clone()).unwrap();
     let other = rcgen::generate_simple_self_signed(names).unwrap();
-    std::fs::write(dir.path().join("cert.pem"), cert.cert.pem()).unwrap();
-    std::fs::write(dir.path().join("key.pem"), cert.signing_key.serialize_pem()).unwrap();
     std::fs::write(dir.path().join("other.pem"), other.cert.pem()).unwrap();
     let tls_args = ["--tls-cert", "cert.pem", "--tls-key", "key.pem"];
     let (tls, tls_url) = coordinator(dir.path(), &tls_args);

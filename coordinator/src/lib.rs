@@ -377,10 +377,7 @@ impl Coordinator {
         if let Some(samples) = already_complete {
             // Opening found nothing to continue, so its journal holds only a header: it goes as
             // a finished job's does.
-            drop(journal);
-            if let (false, Some(dir)) = (config.keep_journal, &config.state_dir) {
-                Journal::remove(dir)?;
-            }
+            retire_journal(journal, &config)?;
             drop(lock);
             let s = state.lock().expect("state lock");
             return Ok(JobSummary {
@@ -396,6 +393,8 @@ impl Coordinator {
                 already_complete: true,
             });
         }
+        // The stamp of every image this run writes.
+        let image_id = spec.image_id();
         let failure = Arc::new(Mutex::new(None::<String>));
         let merged = Arc::new(tokio::sync::Notify::new());
         let bundle_hash = spec.bundle_hash;
@@ -502,7 +501,7 @@ impl Coordinator {
                     if let (Some(at), Some(every)) = (next_checkpoint, config.checkpoint)
                         && Instant::now() >= at
                     {
-                        if let Err(e) = checkpoint(&state, journal.as_ref(), &config, &spec.image_id()).await {
+                        if let Err(e) = checkpoint(&state, journal.as_ref(), &config, &image_id).await {
                             break Err(e);
                         }
                         next_checkpoint = Some(Instant::now() + every);
@@ -521,7 +520,7 @@ impl Coordinator {
             }
         };
         // The final image, or on shutdown the current one; the journal compacted either way.
-        let written = checkpoint(&state, journal.as_ref(), &config, &spec.image_id()).await;
+        let written = checkpoint(&state, journal.as_ref(), &config, &image_id).await;
         if written.is_ok() && complete {
             // Keep answering for a moment so connected workers learn that the job is done.
             let deadline = Instant::now() + DONE_GRACE;
@@ -534,11 +533,8 @@ impl Coordinator {
             .await
             .map_err(|e| std::io::Error::other(e.to_string()))??;
         written?;
-        if complete && !config.keep_journal {
-            drop(journal);
-            if let Some(dir) = &config.state_dir {
-                Journal::remove(dir)?;
-            }
+        if complete {
+            retire_journal(journal, &config)?;
         }
         drop(lock);
         let s = state.lock().expect("state lock");
@@ -555,6 +551,19 @@ impl Coordinator {
             already_complete: false,
         })
     }
+}
+
+/// The end of a finished job's journal: its writer stopped, and the journal removed unless
+/// `--keep-journal` keeps it.
+fn retire_journal(
+    journal: Option<JournalWriter>,
+    config: &JobConfig,
+) -> Result<(), CoordinatorError> {
+    drop(journal);
+    if let (false, Some(dir)) = (config.keep_journal, &config.state_dir) {
+        Journal::remove(dir)?;
+    }
+    Ok(())
 }
 
 /// Decide about an image already at the output, given the samples the journal brought back:

@@ -342,6 +342,15 @@ pub fn worker(dir: &Path, url: &str, threads: &str) -> Proc {
     Proc::start(&["worker", "--coordinator", url, "--threads", threads], dir)
 }
 
+/// A self-signed certificate for `names` and its key, written to `dir/cert.pem` and
+/// `dir/key.pem` (the coordinator's `--tls-cert` and `--tls-key`, the workers' `--ca`).
+pub fn self_signed_tls(dir: &Path, names: &[&str]) {
+    let names = names.iter().map(|n| n.to_string()).collect::<Vec<_>>();
+    let cert = rcgen::generate_simple_self_signed(names).unwrap();
+    std::fs::write(dir.join("cert.pem"), cert.cert.pem()).unwrap();
+    std::fs::write(dir.join("key.pem"), cert.signing_key.serialize_pem()).unwrap();
+}
+
 /// `tessera render` of the same job, for the bytes to compare with.
 pub fn reference_render(dir: &Path, spp: &str) -> Vec<u8> {
     let status = Command::new(env!("CARGO_BIN_EXE_tessera"))

@@ -52,6 +52,23 @@ struct BatchResult {
     seconds: f64,
 }
 
+/// An exponential moving average's next value (a fifth of the way to `new`), or `new` itself
+/// when there is nothing yet (`old` is 0).
+fn smooth(old: f64, new: f64) -> f64 {
+    if old == 0.0 {
+        new
+    } else {
+        0.8 * old + 0.2 * new
+    }
+}
+
+/// How long `call` took, and what it gave.
+async fn timed<T>(call: impl std::future::Future<Output = T>) -> (Duration, T) {
+    let start = Instant::now();
+    let out = call.await;
+    (start.elapsed(), out)
+}
+
 /// Samples per second of the whole worker: an average of its batches' single-thread rates
 /// times the thread count.
 struct Throughput {
@@ -64,12 +81,7 @@ impl Throughput {
         if seconds <= 0.0 {
             return;
         }
-        let rate = samples as f64 / seconds;
-        self.per_thread = if self.per_thread == 0.0 {
-            rate
-        } else {
-            0.8 * self.per_thread + 0.2 * rate
-        };
+        self.per_thread = smooth(self.per_thread, samples as f64 / seconds);
     }
 
     fn rate(&self) -> f64 {
@@ -87,12 +99,7 @@ struct RoundTrip {
 
 impl RoundTrip {
     fn record(&mut self, took: Duration) {
-        let t = took.as_secs_f64();
-        self.secs = if self.secs == 0.0 {
-            t
-        } else {
-            0.8 * self.secs + 0.2 * t
-        };
+        self.secs = smooth(self.secs, took.as_secs_f64());
     }
 
     /// How far ahead of the render threads to keep work: [`AHEAD`] plus two round trips (the
@@ -223,9 +230,8 @@ impl Session {
                 };
                 let mut client = self.client.clone();
                 leasing.spawn(async move {
-                    let asked = Instant::now();
-                    let reply = client.lease(request).await;
-                    (asked.elapsed(), reply.map(|r| r.into_inner()))
+                    let (took, reply) = timed(client.lease(request)).await;
+                    (took, reply.map(|r| r.into_inner()))
                 });
             }
             let send_now = !pending.is_empty()
@@ -304,9 +310,8 @@ impl Session {
                         let mut client = self.client.clone();
                         let request = HeartbeatRequest { worker_id: self.worker_id.clone() };
                         beats.spawn(async move {
-                            let sent = Instant::now();
-                            let reply = client.heartbeat(request).await;
-                            (sent.elapsed(), reply.map(|r| r.get_ref().job_done))
+                            let (took, reply) = timed(client.heartbeat(request)).await;
+                            (took, reply.map(|r| r.get_ref().job_done))
                         });
                     }
                 }
