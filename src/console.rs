@@ -132,7 +132,7 @@ impl Console {
 }
 
 /// `1h02m`, `3m05s`, `12s`, or `unknown`.
-fn eta_text(seconds: f64) -> String {
+pub(crate) fn eta_text(seconds: f64) -> String {
     if !seconds.is_finite() {
         return "unknown".into();
     }
@@ -211,6 +211,62 @@ pub fn log_coordinator_event(e: &CoordinatorEvent) {
         | CoordinatorEvent::WorkerRefused { address, reason } => {
             emit!(warn, kind, { address = %address, reason = %reason, }, "{e}")
         }
+        CoordinatorEvent::ServiceListening {
+            address,
+            state_dir,
+            jobs,
+        } => emit!(warn, kind, {
+            address = %address,
+            state_dir = %state_dir.display(),
+            jobs = *jobs as u64,
+        }, "{e}"),
+        CoordinatorEvent::DashboardListening { url, address } => {
+            emit!(warn, kind, { url = %url, address = %address, }, "{e}")
+        }
+        CoordinatorEvent::JobQueued {
+            job_id,
+            name,
+            priority,
+        } => emit!(warn, kind, {
+            job_id = %job_id,
+            name = %name,
+            priority = *priority as i64,
+        }, "{e}"),
+        CoordinatorEvent::JobChanged {
+            job_id,
+            name,
+            change,
+        } => emit!(warn, kind, { job_id = %job_id, name = %name, change = %change, }, "{e}"),
+        CoordinatorEvent::JobDone {
+            job_id,
+            name,
+            samples,
+            seconds,
+            image,
+        } => emit!(warn, kind, {
+            job_id = %job_id,
+            name = %name,
+            samples = *samples,
+            seconds = *seconds,
+            image = %image.display(),
+        }, "{e}"),
+        CoordinatorEvent::JobProgress {
+            job_id,
+            name,
+            samples_done,
+            total,
+            samples_per_second,
+            eta_seconds,
+            workers,
+        } => emit!(warn, kind, {
+            job_id = %job_id,
+            name = %name,
+            samples_done = *samples_done,
+            total = *total,
+            samples_per_second = *samples_per_second,
+            eta_seconds = eta_seconds.unwrap_or(-1.0),
+            workers = *workers as u64,
+        }, "{e}"),
         CoordinatorEvent::Progress {
             samples_done,
             total,

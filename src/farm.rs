@@ -116,8 +116,14 @@ async fn interrupted() {
 
 #[derive(Args)]
 pub struct CoordinatorArgs {
-    /// Scene file (TOML). Absent: the embedded Cornell box.
+    /// Scene file (TOML): serve this one job, write its EXR and exit. Absent with --state or
+    /// --http: a long-lived service with a queue of jobs kept in --state (tessera submit adds
+    /// jobs); absent otherwise: the embedded Cornell box as one job.
     scene: Option<PathBuf>,
+    /// The dashboard's address (a long-lived service): jobs, workers, live previews, /metrics
+    /// and /healthz over HTTP (HTTPS with --tls-cert).
+    #[arg(long)]
+    http: Option<SocketAddr>,
     /// Address to listen on.
     #[arg(long, default_value = "0.0.0.0:7878")]
     listen: SocketAddr,
@@ -417,6 +423,9 @@ pub fn render_embedded(
 }
 
 pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
+    if args.scene.is_none() && (args.state.state.is_some() || args.http.is_some()) {
+        return service(args);
+    }
     // Checked, never built: the coordinator does not render.
     let (bundle, scene) = crate::local::load_description(args.scene.as_deref())?;
     let settings = args.settings.apply(scene.settings);
@@ -445,13 +454,7 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
             )?),
             None => None,
         };
-        let tls = match (&args.tls_cert, &args.tls_key) {
-            (Some(c), Some(k)) => Some((
-                std::fs::read(c).with_context(|| format!("cannot read {}", c.display()))?,
-                std::fs::read(k).with_context(|| format!("cannot read {}", k.display()))?,
-            )),
-            _ => None,
-        };
+        let tls = read_tls(&args.tls_cert, &args.tls_key)?;
         let config = JobConfig {
             bundle: Arc::new(bundle),
             chunk_bytes: args.chunk_bytes as usize,
@@ -480,6 +483,71 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
     if !summary.complete {
         std::process::exit(130);
     }
+    Ok(())
+}
+
+/// The TLS certificate and key the flags name, read.
+fn read_tls(cert: &Option<PathBuf>, key: &Option<PathBuf>) -> Result<Option<(Vec<u8>, Vec<u8>)>> {
+    Ok(match (cert, key) {
+        (Some(c), Some(k)) => Some((
+            std::fs::read(c).with_context(|| format!("cannot read {}", c.display()))?,
+            std::fs::read(k).with_context(|| format!("cannot read {}", k.display()))?,
+        )),
+        _ => None,
+    })
+}
+
+/// `tessera coordinator --listen ADDR --state DIR [--http ADDR]`: the long-lived service.
+fn service(args: CoordinatorArgs) -> Result<()> {
+    let state_dir = args
+        .state
+        .state
+        .clone()
+        .context("a long-lived coordinator keeps its queue in --state DIR: pass one")?;
+    if args.state.fresh || args.state.no_journal || args.output.is_some() {
+        anyhow::bail!(
+            "--fresh, --no-journal and -o are for a one-job coordinator (give a scene); a long-lived one keeps every job in --state and tessera fetch writes their images"
+        );
+    }
+    let rt = runtime()?;
+    let console = Console::new(false, false);
+    rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind(args.listen)
+            .await
+            .with_context(|| format!("cannot listen on {}", args.listen))?;
+        let http = match args.http {
+            Some(a) => Some(
+                tokio::net::TcpListener::bind(a)
+                    .await
+                    .with_context(|| format!("cannot listen on {a} (--http)"))?,
+            ),
+            None => None,
+        };
+        let exposed =
+            !args.listen.ip().is_loopback() || args.http.is_some_and(|a| !a.ip().is_loopback());
+        let token = match args.token.clone().filter(|t| !t.is_empty()) {
+            Some(t) => Some(t),
+            None if exposed => Some(generated_token(Some(&state_dir), &args.listen)?),
+            None => None,
+        };
+        let config = tessera_coordinator::ServiceConfig {
+            state_dir,
+            token,
+            tls: read_tls(&args.tls_cert, &args.tls_key)?,
+            chunk_bytes: args.chunk_bytes as usize,
+            checkpoint: std::time::Duration::from_secs(args.state.checkpoint_secs.max(1)),
+        };
+        tessera_coordinator::serve_queue(listener, http, config, console.events(), interrupted())
+            .await?;
+        Ok::<_, anyhow::Error>(())
+    })?;
+    console.finish();
+    emit!(
+        false,
+        "service.stopped",
+        {},
+        "coordinator stopped; its queue is kept for the next start"
+    );
     Ok(())
 }
 

@@ -26,6 +26,109 @@ pub struct LoadgenArgs {
     /// Tile side of the job (a result holds tile² pixels).
     #[arg(long, default_value_t = 8)]
     tile: u32,
+    /// Load a long-lived coordinator instead: this many jobs queued (equal priority, so the
+    /// simulated workers share them), its dashboard open in `--viewers` job pages and as many
+    /// job lists, all streaming while the load runs.
+    #[arg(long)]
+    service: Option<u32>,
+    /// With --service: dashboard viewers (each holds a job page's and the job list's streams).
+    #[arg(long, default_value_t = 2)]
+    viewers: u32,
+}
+
+/// A dashboard viewer: reads a server-sent-event stream until the process ends; counts bytes.
+fn view(address: std::net::SocketAddr, path: String, bytes: Arc<AtomicU64>) {
+    use std::io::{Read, Write};
+    std::thread::spawn(move || {
+        let Ok(mut s) = std::net::TcpStream::connect(address) else {
+            return;
+        };
+        let _ = write!(s, "GET {path} HTTP/1.1\r\nHost: {address}\r\n\r\n");
+        let mut buf = vec![0u8; 1 << 16];
+        while let Ok(n) = s.read(&mut buf) {
+            if n == 0 {
+                break;
+            }
+            bytes.fetch_add(n as u64, Ordering::Relaxed);
+        }
+    });
+}
+
+/// Start the long-lived coordinator, queue `jobs` jobs of tiny batches and open the dashboard's
+/// streams. Returns the process, its gRPC URL and the bytes the viewers are reading.
+fn start_service(
+    exe: &std::path::Path,
+    state: &std::path::Path,
+    args: &LoadgenArgs,
+    jobs: u32,
+) -> Result<(std::process::Child, String, Arc<AtomicU64>)> {
+    let mut service = Command::new(exe)
+        .args([
+            "coordinator",
+            "--listen",
+            "127.0.0.1:0",
+            "--http",
+            "127.0.0.1:0",
+            "--state",
+        ])
+        .arg(state)
+        .args(["--log-format", "json"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    let mut events = crate::log::json_events(service.stderr.take().expect("piped"));
+    let mut url = None;
+    let mut http = None;
+    for e in events.by_ref() {
+        if e["event"] == "service.listening" {
+            url = e["address"].as_str().map(|a| format!("http://{a}"));
+        }
+        if e["event"] == "dashboard.listening" {
+            http = e["address"]
+                .as_str()
+                .and_then(|a| a.parse::<std::net::SocketAddr>().ok());
+        }
+        if url.is_some() && http.is_some() {
+            break;
+        }
+    }
+    std::thread::spawn(move || for _ in events {});
+    let (url, http) = (
+        url.ok_or_else(|| anyhow!("the service did not start"))?,
+        http.ok_or_else(|| anyhow!("the dashboard did not start"))?,
+    );
+    let tile = args.tile.to_string();
+    let mut ids = Vec::new();
+    for k in 0..jobs {
+        let seed = (k + 1).to_string();
+        let out = Command::new(exe)
+            .args([
+                "submit",
+                "--spp",
+                "100000",
+                "--batch-spp",
+                "1",
+                "--tile",
+                &tile,
+                "--seed",
+                &seed,
+            ])
+            .args(["--coordinator", &url, "--log-format", "json"])
+            .stderr(Stdio::null())
+            .output()?;
+        anyhow::ensure!(out.status.success(), "tessera submit failed");
+        ids.push(String::from_utf8(out.stdout)?.trim().to_string());
+    }
+    let bytes = Arc::new(AtomicU64::new(0));
+    for v in 0..args.viewers {
+        view(http, "/api/events".into(), bytes.clone());
+        view(
+            http,
+            format!("/api/jobs/{}/stream", ids[v as usize % ids.len()]),
+            bytes.clone(),
+        );
+    }
+    Ok((service, url, bytes))
 }
 
 /// CPU seconds (user + system) a process has used, from /proc/PID/stat.
@@ -44,35 +147,45 @@ fn cpu_seconds(pid: u32) -> Result<f64> {
 pub fn run(args: LoadgenArgs) -> Result<()> {
     let exe = std::env::current_exe()?;
     let out = std::env::temp_dir().join(format!("tessera-loadgen-{}.exr", std::process::id()));
+    let state = std::env::temp_dir().join(format!("tessera-loadgen-{}.state", std::process::id()));
     let tile = args.tile.to_string();
-    let mut coordinator = Command::new(&exe)
-        .args([
-            "coordinator",
-            "--listen",
-            "127.0.0.1:0",
-            "--spp",
-            "100000",
-            "--batch-spp",
-            "1",
-            "--tile",
-            &tile,
-            "--log-format",
-            "json",
-            "-o",
-        ])
-        .arg(&out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()?;
+    let (mut coordinator, url, viewed) = match args.service {
+        Some(jobs) => {
+            let (c, url, viewed) = start_service(&exe, &state, &args, jobs.max(1))?;
+            (c, url, Some(viewed))
+        }
+        None => {
+            let mut c = Command::new(&exe)
+                .args([
+                    "coordinator",
+                    "--listen",
+                    "127.0.0.1:0",
+                    "--spp",
+                    "100000",
+                    "--batch-spp",
+                    "1",
+                    "--tile",
+                    &tile,
+                    "--log-format",
+                    "json",
+                    "-o",
+                ])
+                .arg(&out)
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()?;
+            let mut events = crate::log::json_events(c.stderr.take().expect("piped"));
+            let url = events
+                .by_ref()
+                .find(|e| e["event"] == "listening")
+                .and_then(|e| e["address"].as_str().map(|a| format!("http://{a}")))
+                .ok_or_else(|| anyhow!("the coordinator did not start"))?;
+            // Keep draining the coordinator's log so it never blocks on a full pipe.
+            std::thread::spawn(move || for _ in events {});
+            (c, url, None)
+        }
+    };
     let pid = coordinator.id();
-    let mut events = crate::log::json_events(coordinator.stderr.take().expect("piped"));
-    let url = events
-        .by_ref()
-        .find(|e| e["event"] == "listening")
-        .and_then(|e| e["address"].as_str().map(|a| format!("http://{a}")))
-        .ok_or_else(|| anyhow!("the coordinator did not start"))?;
-    // Keep draining the coordinator's log so it never blocks on a full pipe.
-    std::thread::spawn(move || for _ in events {});
     let sums = Arc::new(rendered_sums(args.tile)?);
 
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -121,6 +234,7 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
                         .batches
                         .iter()
                         .map(|b| BatchSums {
+                            job_id: b.job_id.clone(),
                             tile: b.tile,
                             pass: b.pass,
                             sums: sums.for_tile(b.width, b.height),
@@ -167,6 +281,7 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
     let _ = coordinator.wait();
     let _ = std::fs::remove_file(&out);
     let _ = std::fs::remove_dir_all(tessera_coordinator::default_state_dir(&out));
+    let _ = std::fs::remove_dir_all(&state);
     let ((results, lease_calls, secs), cpu) = (seconds, cpu);
     println!(
         "coordinator capacity: {} simulated workers, {}x{} tiles (about {} bytes a result), {:.1} s",
@@ -176,6 +291,13 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
         sums.full.len(),
         secs
     );
+    if let (Some(jobs), Some(viewed)) = (args.service, &viewed) {
+        println!(
+            "long-lived service: {jobs} jobs queued, {} dashboard viewers (job list + a job page each) read {:.1} MB",
+            args.viewers,
+            viewed.load(Ordering::Relaxed) as f64 / 1e6
+        );
+    }
     println!("merged results/s  {:>10.0}", results as f64 / secs);
     println!("leases/s          {:>10.0}", lease_calls as f64 / secs);
     println!(

@@ -10,6 +10,7 @@ mod local;
 mod log;
 mod metrics;
 mod plot;
+mod queue;
 
 use std::path::PathBuf;
 
@@ -38,8 +39,23 @@ enum Command {
     Render(RenderArgs),
     /// Serve a job to workers and merge their results into an OpenEXR file.
     Coordinator(farm::CoordinatorArgs),
-    /// Render batches for a coordinator.
+    /// Render batches for a coordinator (staying connected between a long-lived one's jobs).
     Worker(farm::WorkerArgs),
+    /// Queue a scene on a long-lived coordinator; prints the job's id (--wait -o OUT.exr: wait
+    /// and write its image).
+    Submit(queue::SubmitArgs),
+    /// List a long-lived coordinator's jobs and workers.
+    Jobs(queue::JobsArgs),
+    /// Cancel a job: it leases no more; its image keeps what was merged.
+    Cancel(queue::ControlArgs),
+    /// Pause a job: it leases nothing until resumed.
+    Pause(queue::ControlArgs),
+    /// Resume a paused job.
+    Resume(queue::ControlArgs),
+    /// Change a job's priority (higher runs first).
+    Priority(queue::PriorityArgs),
+    /// Write a job's current image (finished or not) to an EXR.
+    Fetch(queue::FetchArgs),
     /// Print speed and error figures for a scene (Mrays/s, Msamples/s, path length, efficiency).
     Bench(bench::BenchArgs),
     /// Coordinator capacity: play many workers submitting tiny batches; print results/s and CPU.
@@ -80,6 +96,13 @@ fn main() {
         ),
         Command::Coordinator(a) => farm::coordinator(a),
         Command::Worker(a) => farm::worker(a),
+        Command::Submit(a) => queue::submit(a),
+        Command::Jobs(a) => queue::jobs(a),
+        Command::Cancel(a) => queue::control_args(a, tessera_proto::JobAction::Cancel),
+        Command::Pause(a) => queue::control_args(a, tessera_proto::JobAction::Pause),
+        Command::Resume(a) => queue::control_args(a, tessera_proto::JobAction::Resume),
+        Command::Priority(a) => queue::priority(a),
+        Command::Fetch(a) => queue::fetch(a),
         Command::Bench(a) => bench::run(a),
         Command::Loadgen(a) => loadgen::run(a),
         Command::Converge(a) => converge::run(a),

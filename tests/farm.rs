@@ -78,11 +78,12 @@ fn version_mismatch_duplicates_and_malformed_submissions() {
 
         let id = join(&mut client, "rogue").await;
         let lease = ask_lease(&mut client, &id, 0.0).await;
-        let (b, b1) = (lease.batches[0], lease.batches[1]);
+        let (b, b1) = (lease.batches[0].clone(), lease.batches[1].clone());
         let pixels = (b.width * b.height) as usize;
         let submit = |sums: Vec<u8>, tile: u32, pass: u32| SubmitRequest {
             worker_id: id.clone(),
             batches: vec![BatchSums {
+                job_id: b.job_id.clone(),
                 tile,
                 pass,
                 sums,
@@ -245,7 +246,7 @@ fn a_submission_of_several_batches_merges_each_and_refuses_a_bad_one_alone() {
         );
         // The refused batch went back to the queue: the only one left to lease.
         let again = ask_lease(&mut client, &id, 1e9).await;
-        assert_eq!(again.batches, vec![lease.batches[1]]);
+        assert_eq!(again.batches, vec![lease.batches[1].clone()]);
         // The two good ones were merged all the same; the rest completes the job (in calls of
         // 8 batches, under the coordinator's message limit, as a worker keeps them).
         let mut merged = Vec::new();
@@ -349,6 +350,7 @@ impl HandRenderer {
             &mut Default::default(),
         );
         BatchSums {
+            job_id: b.job_id.clone(),
             tile: b.tile,
             pass: b.pass,
             sums: tessera_job::sums::encode_sums(&sums),

@@ -361,7 +361,8 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
             .unwrap();
         let batch = LeaseReply::decode(leased.get_ref().as_slice())
             .unwrap()
-            .batches[0];
+            .batches
+            .remove(0);
         let sums = tessera_job::sums::encode_sums(&vec![
             tessera_job::PixelSum::default();
             (batch.width * batch.height) as usize
@@ -381,6 +382,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
                 3,
                 HeartbeatRequest {
                     worker_id: ids[1].clone(),
+                    busy: 0.5,
                 }
                 .encode_to_vec(),
             ),
@@ -389,6 +391,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
                 SubmitRequest {
                     worker_id: ids[0].clone(),
                     batches: vec![BatchSums {
+                        job_id: batch.job_id.clone(),
                         tile: batch.tile,
                         pass: batch.pass,
                         sums,

@@ -78,13 +78,14 @@ fn rogue_clients_merge_nothing_and_are_logged() {
             .await
             .unwrap()
             .into_inner();
-        let b = lease.batches[0];
+        let b = lease.batches[0].clone();
         let pixels = (b.width * b.height) as usize;
         let submit = |sums: Vec<u8>, tile: u32, pass: u32, worker: &str| {
             with_token(
                 SubmitRequest {
                     worker_id: worker.into(),
                     batches: vec![BatchSums {
+                        job_id: b.job_id.clone(),
                         tile,
                         pass,
                         sums,

@@ -69,6 +69,48 @@ pub enum Event {
     ConnectionDropped { address: String, reason: String },
     /// A worker was refused at its first call (another protocol or estimator version).
     WorkerRefused { address: String, reason: String },
+    /// A long-lived coordinator accepts workers and submissions at `address`, with `jobs`
+    /// jobs in its queue already.
+    ServiceListening {
+        address: SocketAddr,
+        state_dir: PathBuf,
+        jobs: usize,
+    },
+    /// The dashboard serves at `url`.
+    DashboardListening { url: String, address: SocketAddr },
+    /// A job joined the queue.
+    JobQueued {
+        job_id: String,
+        name: String,
+        priority: i32,
+    },
+    /// An operator paused, resumed, cancelled or reprioritised a job (`change`: what it is now).
+    JobChanged {
+        job_id: String,
+        name: String,
+        change: String,
+    },
+    /// A queued job is complete: its image is final.
+    JobDone {
+        job_id: String,
+        name: String,
+        samples: u64,
+        /// Since the service started.
+        seconds: f64,
+        image: PathBuf,
+    },
+    /// A long-lived coordinator's running job, every few seconds: samples merged, of `total`,
+    /// at `samples_per_second` over the last seconds (this run's samples only).
+    JobProgress {
+        job_id: String,
+        name: String,
+        samples_done: u64,
+        total: u64,
+        samples_per_second: f64,
+        /// `None` while unknown.
+        eta_seconds: Option<f64>,
+        workers: u32,
+    },
     /// Samples merged so far, of `total`; `resumed` of them came from the journal at start.
     Progress {
         samples_done: u64,
@@ -92,6 +134,12 @@ impl Event {
             Event::RequestRejected { .. } => "request.rejected",
             Event::ConnectionDropped { .. } => "connection.dropped",
             Event::WorkerRefused { .. } => "worker.refused",
+            Event::ServiceListening { .. } => "service.listening",
+            Event::DashboardListening { .. } => "dashboard.listening",
+            Event::JobQueued { .. } => "job.queued",
+            Event::JobChanged { .. } => "job.changed",
+            Event::JobDone { .. } => "job.done",
+            Event::JobProgress { .. } => "job.progress",
             Event::Progress { .. } => "progress",
         }
     }
@@ -178,6 +226,68 @@ impl fmt::Display for Event {
             }
             Event::WorkerRefused { address, reason } => {
                 write!(f, "refused a worker at {address}: {reason}")
+            }
+            Event::ServiceListening {
+                address,
+                state_dir,
+                jobs,
+            } => write!(
+                f,
+                "coordinator listening on {address}: a queue of jobs kept in {} ({jobs} jobs in it); submit with tessera submit SCENE --coordinator URL",
+                state_dir.display()
+            ),
+            Event::DashboardListening { url, .. } => write!(f, "dashboard at {url}"),
+            Event::JobQueued {
+                job_id,
+                name,
+                priority,
+            } => write!(
+                f,
+                "job {} ({name}) queued at priority {priority}",
+                tessera_job::identity::short_id(job_id)
+            ),
+            Event::JobChanged {
+                job_id,
+                name,
+                change,
+            } => write!(
+                f,
+                "job {} ({name}) is {change}",
+                tessera_job::identity::short_id(job_id)
+            ),
+            Event::JobDone {
+                job_id,
+                name,
+                samples,
+                image,
+                ..
+            } => write!(
+                f,
+                "job {} ({name}) done: {samples} samples in {}",
+                tessera_job::identity::short_id(job_id),
+                image.display()
+            ),
+            Event::JobProgress {
+                job_id,
+                name,
+                samples_done,
+                total,
+                samples_per_second,
+                eta_seconds,
+                workers,
+            } => {
+                write!(
+                    f,
+                    "job {} ({name}): {:.1} % ({samples_done} of {total} samples), {:.2} Msamples/s, {workers} worker{}",
+                    tessera_job::identity::short_id(job_id),
+                    100.0 * *samples_done as f64 / (*total).max(1) as f64,
+                    samples_per_second / 1e6,
+                    if *workers == 1 { "" } else { "s" }
+                )?;
+                match eta_seconds {
+                    Some(s) => write!(f, ", {:.0} s to go", s),
+                    None => Ok(()),
+                }
             }
             Event::Progress {
                 samples_done,

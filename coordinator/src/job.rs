@@ -43,6 +43,8 @@ const MAX_HOLDERS: usize = 2;
 pub enum RequestError {
     #[error("unknown worker id {0:?} (join first)")]
     UnknownWorker(String),
+    #[error("no job {0:?} on this coordinator")]
+    NoSuchJob(String),
     #[error("too many workers ({0}); try again later")]
     TooManyWorkers(usize),
     #[error("batch (tile {}, pass {}) does not exist in this job", .0.tile, .0.pass)]
@@ -92,6 +94,8 @@ pub struct WorkerStatus {
     pub samples_per_second: f64,
     /// Batches it holds a lease on.
     pub batches_held: usize,
+    /// Its render threads' share of time spent rendering, as it last said (0..=1).
+    pub busy: f64,
     /// Seconds since its last call.
     pub silent_secs: f64,
 }
@@ -299,6 +303,7 @@ impl JobState {
                 threads: w.threads,
                 samples_per_second: w.samples_per_second,
                 batches_held: w.leased.len(),
+                busy: 0.0,
                 silent_secs: now.saturating_duration_since(w.last_seen).as_secs_f64(),
             })
             .collect();
@@ -326,6 +331,62 @@ impl JobState {
             .map(|k| format!("{name}-{k}"))
             .find(|n| !taken(n))
             .expect("an unused suffix")
+    }
+
+    /// A worker the farm knows already (by its id) starts taking work from this job. Nothing is
+    /// published: the farm announces workers once, not once per job.
+    pub fn admit(&mut self, id: &str, name: &str, address: &str, threads: u32, now: Instant) {
+        self.workers
+            .entry(id.to_string())
+            .or_insert_with(|| Worker {
+                name: name.to_string(),
+                address: address.to_string(),
+                last_seen: now,
+                leased: HashSet::new(),
+                samples_per_second: 0.0,
+                threads: threads.max(1),
+                told_done: false,
+            });
+    }
+
+    /// Whether `worker` takes work from this job.
+    pub fn has_worker(&self, worker: &str) -> bool {
+        self.workers.contains_key(worker)
+    }
+
+    /// `worker` stops taking work from this job if it holds none of its batches (a job it was
+    /// admitted to but got nothing from). Returns whether it was dropped.
+    pub fn forget_if_idle(&mut self, worker: &str) -> bool {
+        let idle = self
+            .workers
+            .get(worker)
+            .is_some_and(|w| w.leased.is_empty())
+            && !self
+                .ever_held
+                .values()
+                .any(|h| h.iter().any(|x| x == worker));
+        if idle {
+            self.workers.remove(worker);
+        }
+        idle
+    }
+
+    /// Batches leased and not yet merged.
+    pub fn outstanding_count(&self) -> usize {
+        self.outstanding.len()
+    }
+
+    /// Workers holding at least one batch of this job.
+    pub fn holders(&self) -> usize {
+        self.workers
+            .values()
+            .filter(|w| !w.leased.is_empty())
+            .count()
+    }
+
+    /// Batches `worker` holds a lease on.
+    pub fn held_by(&self, worker: &str) -> usize {
+        self.workers.get(worker).map_or(0, |w| w.leased.len())
     }
 
     /// A new worker joins; returns its id, or refuses it when [`MAX_WORKERS`] are joined.
@@ -391,6 +452,19 @@ impl JobState {
         in_hand: u32,
         now: Instant,
     ) -> Result<LeaseOutcome, RequestError> {
+        self.lease_with(worker, samples_per_second, in_hand, now, true)
+    }
+
+    /// [`JobState::lease`], with backups only if `backups` (a farm first looks for fresh work in
+    /// every job before it hands out duplicates).
+    pub fn lease_with(
+        &mut self,
+        worker: &str,
+        samples_per_second: f64,
+        in_hand: u32,
+        now: Instant,
+        backups: bool,
+    ) -> Result<LeaseOutcome, RequestError> {
         let done = self.is_complete();
         let w = self.touch(worker, now)?;
         if done {
@@ -414,7 +488,7 @@ impl JobState {
             samples += self.plan.batch_samples(b) as f64;
             batches.push(b);
         }
-        if batches.is_empty() && about_to_idle {
+        if batches.is_empty() && about_to_idle && backups {
             batches = self.backups_for(worker, 2);
             self.counters.backups_issued += batches.len() as u64;
         }
@@ -542,6 +616,25 @@ impl JobState {
                 worker: worker.to_string(),
             });
         }
+    }
+
+    /// The worker leaves this job (the farm announces it): its leases go back to the queue.
+    /// Returns how many batches went back.
+    pub fn leave_counting(&mut self, worker: &str) -> Result<usize, RequestError> {
+        let w = self
+            .workers
+            .remove(worker)
+            .ok_or_else(|| RequestError::UnknownWorker(worker.to_string()))?;
+        Ok(self.release(worker, &w.leased))
+    }
+
+    /// The farm lost `worker`: its leases expire. Returns how many batches went back.
+    pub fn expire_worker(&mut self, worker: &str) -> usize {
+        let Some(w) = self.workers.remove(worker) else {
+            return 0;
+        };
+        self.counters.leases_expired += w.leased.len() as u64;
+        self.release(worker, &w.leased)
     }
 
     /// The worker leaves: its leases go back to the queue.

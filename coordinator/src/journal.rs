@@ -724,6 +724,18 @@ impl JournalWriter {
     }
 }
 
+/// How long each group commit of the journal took (write and sync), for `/metrics`: one
+/// histogram for the process, as its journals share its disk.
+pub(crate) fn commit_latency() -> &'static prometheus_client::metrics::histogram::Histogram {
+    static LATENCY: std::sync::OnceLock<prometheus_client::metrics::histogram::Histogram> =
+        std::sync::OnceLock::new();
+    LATENCY.get_or_init(|| {
+        prometheus_client::metrics::histogram::Histogram::new(
+            prometheus_client::metrics::histogram::exponential_buckets(0.0005, 2.0, 14),
+        )
+    })
+}
+
 fn flush(
     journal: &mut Journal,
     appends: &mut Vec<(Coverage, Vec<u8>)>,
@@ -735,11 +747,16 @@ fn flush(
     }
     let result = match failed.clone() {
         Some(m) => Err(m),
-        None => journal.append(appends).map_err(|e| {
-            let m = format!("cannot write the journal: {e}");
-            *failed = Some(m.clone());
-            m
-        }),
+        None => {
+            let start = Instant::now();
+            let r = journal.append(appends).map_err(|e| {
+                let m = format!("cannot write the journal: {e}");
+                *failed = Some(m.clone());
+                m
+            });
+            commit_latency().observe(start.elapsed().as_secs_f64());
+            r
+        }
     };
     appends.clear();
     for w in waiting.drain(..) {

@@ -7,29 +7,37 @@
 //! arguments, sets up logging and passes Ctrl-C as `shutdown`.
 
 mod bundles;
+mod control;
+mod dashboard;
 pub mod events;
+pub mod farm;
+mod grpc;
 pub mod job;
 pub mod journal;
 mod listener;
+mod long_lived;
+mod open;
 pub mod output;
+pub mod queue;
 mod service;
 
-use std::collections::HashSet;
 use std::future::Future;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use tessera_job::plan::MAX_BATCHES;
-use tessera_job::{BatchId, Bundle, Film, JobSpec, PathStats, Plan, RenderSettings, exr};
-use tessera_proto::auth::TokenCheck;
-use tessera_proto::coordinator_server::CoordinatorServer;
+use tessera_job::{Bundle, JobSpec, PathStats, Plan, RenderSettings, exr};
 use tokio::net::TcpListener;
 
 pub use events::{Event, Events, Severity};
+use farm::{Farm, FarmJob, JobRecord, LiveJob, Phase};
 pub use job::{JobCounters, JobState, JobStatus, MAX_WORKERS, WorkerStatus};
 use journal::{Journal, JournalWriter};
 pub use journal::{JournalError, JournalHeader};
+pub use long_lived::serve_queue;
+pub use open::CoordinatorError;
+use open::{check_plan, resume, wire_job};
+pub use queue::ServiceConfig;
 
 /// How long a finished job keeps answering so that workers learn it is done.
 const DONE_GRACE: Duration = Duration::from_secs(3);
@@ -142,117 +150,39 @@ pub struct JobSummary {
     pub already_complete: bool,
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum CoordinatorError {
-    #[error("{0}")]
-    Config(String),
-    #[error("serving gRPC")]
-    Transport(#[from] tonic::transport::Error),
-    #[error(transparent)]
-    Output(#[from] exr::ExrError),
-    #[error(transparent)]
-    Io(#[from] std::io::Error),
-    #[error(transparent)]
-    Journal(#[from] JournalError),
-    #[error("stopping: {0}")]
-    Persistence(String),
-}
-
+/// The plan's limits: tile side, batch size, samples, and batches in all.
 fn check(config: &JobConfig) -> Result<(), CoordinatorError> {
-    if config.tile_size == 0 || config.tile_size > 1024 {
-        return Err(CoordinatorError::Config(format!(
-            "--tile {} must be in 1..=1024",
-            config.tile_size
-        )));
-    }
-    if config.batch_spp == 0 {
-        return Err(CoordinatorError::Config(
-            "--batch-spp must be at least 1".into(),
-        ));
-    }
-    if config.settings.spp == 0 {
-        return Err(CoordinatorError::Config("--spp must be at least 1".into()));
-    }
-    let plan = Plan::new(
+    check_plan(
         config.width,
         config.height,
+        &config.settings,
         config.tile_size,
-        config.settings.spp,
         config.batch_spp,
-    );
-    if plan.batch_count() > MAX_BATCHES {
-        return Err(CoordinatorError::Config(format!(
-            "the job has {} batches ({} tiles x {} passes), more than {MAX_BATCHES}: raise --tile or --batch-spp",
-            plan.batch_count(),
-            plan.tiles.len(),
-            plan.passes
-        )));
-    }
-    Ok(())
-}
-
-/// Open the journal and rebuild the job from it: the film, merged batches, and partly covered
-/// ones (the old last pass of a job resumed with more samples).
-fn resume(
-    config: &JobConfig,
-    spec: &JobSpec,
-    plan: &mut Plan,
-    events: &Events,
-) -> Result<(Option<Journal>, Film, HashSet<BatchId>), CoordinatorError> {
-    let mut film = Film::new(config.width, config.height, config.tile_size);
-    let mut merged = HashSet::new();
-    let Some(dir) = &config.state_dir else {
-        return Ok((None, film, merged));
-    };
-    let (journal, recovered) =
-        Journal::open(dir, JournalHeader::from(spec), film.clone(), config.fresh)?;
-    if let Some(r) = recovered {
-        if let Some(w) = &r.warning {
-            events(Event::JournalRepaired {
-                state_dir: dir.clone(),
-                message: w.clone(),
-            });
-        }
-        let most = r.covered.values().copied().max().unwrap_or(0);
-        for (b, end) in &r.covered {
-            if b.pass >= plan.passes || *end > plan.samples(b.pass).end {
-                return Err(CoordinatorError::Config(format!(
-                    "the journal in {} already holds samples up to {most} per pixel; rerun with --spp {most} or more, or --fresh to start over",
-                    dir.display()
-                )));
-            }
-            if *end == plan.samples(b.pass).end {
-                merged.insert(*b);
-            } else {
-                plan.partial.insert(*b, *end);
-            }
-        }
-        film = r.film;
-        events(Event::Resumed {
-            state_dir: dir.clone(),
-            batches: merged.len(),
-            records: r.records,
-        });
-    }
-    Ok((Some(journal), film, merged))
+    )
 }
 
 /// Write the current image and compact the journal to one snapshot (both atomic).
 ///
 /// The film is not copied under the lock: its clone shares every tile's sums, and a merge
-/// during the writes copies only the tile it changes (see [`Film`]).
+/// during the writes copies only the tile it changes (see [`tessera_job::Film`]).
 async fn checkpoint(
-    state: &Mutex<JobState>,
-    journal: Option<&JournalWriter>,
+    farm: &Mutex<Farm>,
     config: &JobConfig,
     image_id: &str,
 ) -> Result<(), CoordinatorError> {
     let (film, compacted, samples) = {
-        let s = state.lock().expect("state lock");
-        let film = s.film().clone();
+        let f = farm.lock().expect("farm lock");
+        let live = f.jobs()[0]
+            .live
+            .as_ref()
+            .expect("a one-job farm keeps its job live");
+        let film = live.state.film().clone();
         // Queued under the lock: every append before it is in the snapshot, none after.
-        let compacted = journal.map(|j| j.queue_compact(film.clone(), s.coverage()));
-        (film, compacted, s.counters().samples_merged)
+        let compacted = live
+            .journal
+            .as_ref()
+            .map(|j| j.queue_compact(film.clone(), live.state.coverage()));
+        (film, compacted, live.state.counters().samples_merged)
     };
     // An image with no sample in it says nothing: it is not written (and does not replace
     // whatever was there).
@@ -284,7 +214,7 @@ async fn checkpoint(
 /// A read handle on a running coordinator's state.
 #[derive(Clone)]
 pub struct Handle {
-    state: Arc<Mutex<JobState>>,
+    farm: Arc<Mutex<Farm>>,
     job_id: String,
 }
 
@@ -296,10 +226,16 @@ impl Handle {
 
     /// Where the job stands now, with every connected worker.
     pub fn status(&self) -> JobStatus {
-        self.state
-            .lock()
-            .expect("state lock")
-            .status(Instant::now())
+        let f = self.farm.lock().expect("farm lock");
+        let now = Instant::now();
+        let live = f.jobs()[0]
+            .live
+            .as_ref()
+            .expect("a one-job farm keeps its job live");
+        JobStatus {
+            workers: f.workers(now),
+            ..live.state.status(now)
+        }
     }
 }
 
@@ -307,8 +243,7 @@ impl Handle {
 pub struct Coordinator {
     config: JobConfig,
     spec: JobSpec,
-    state: Arc<Mutex<JobState>>,
-    journal: Option<JournalWriter>,
+    farm: Arc<Mutex<Farm>>,
     resumed_batches: u64,
     events: Events,
     start: Instant,
@@ -333,15 +268,49 @@ impl Coordinator {
         );
         // Before the journal is opened: two runs of one output must not share it.
         let lock = output::lock(&config.output).map_err(CoordinatorError::Config)?;
-        let (journal, film, merged_before) = resume(&config, &spec, &mut plan, &events)?;
+        let (journal, film, merged_before) = resume(
+            config.state_dir.as_deref(),
+            config.fresh,
+            &spec,
+            &mut plan,
+            &events,
+        )?;
         let already_complete = replaces(&config, &spec, film.samples())?;
-        let state = Arc::new(Mutex::new(JobState::new(plan, film, &merged_before)));
+        let state = JobState::new(plan, film, &merged_before);
+        let wire = wire_job(&spec, spec.id());
+        let bundle = Arc::new(bundles::BundleServer::new(
+            config.bundle.clone(),
+            config.chunk_bytes,
+        ));
+        let record = JobRecord {
+            id: spec.id(),
+            name: config.bundle.name.clone(),
+            priority: 0,
+            phase: Phase::Active,
+            seq: 1,
+            submitted_unix: 0,
+            width: config.width,
+            height: config.height,
+            spp: config.settings.spp,
+            samples_done: 0,
+            samples_total: state.total_samples(),
+        };
+        let mut farm = Farm::new(true);
+        farm.add(FarmJob {
+            record,
+            live: Some(LiveJob::new(
+                spec.clone(),
+                state,
+                wire,
+                bundle,
+                journal.map(JournalWriter::start),
+            )),
+        });
         Ok(Coordinator {
-            journal: journal.map(JournalWriter::start),
             resumed_batches: merged_before.len() as u64,
             config,
             spec,
-            state,
+            farm: Arc::new(Mutex::new(farm)),
             events,
             start,
             lock,
@@ -351,7 +320,7 @@ impl Coordinator {
 
     pub fn handle(&self) -> Handle {
         Handle {
-            state: self.state.clone(),
+            farm: self.farm.clone(),
             job_id: self.spec.id(),
         }
     }
@@ -366,112 +335,57 @@ impl Coordinator {
         let Coordinator {
             config,
             spec,
-            state,
-            journal,
+            farm,
             resumed_batches,
             events,
             start,
             lock,
             already_complete,
         } = self;
-        if let Some(samples) = already_complete {
-            // Opening found nothing to continue, so its journal holds only a header: it goes as
-            // a finished job's does.
-            retire_journal(journal, &config)?;
-            drop(lock);
-            let s = state.lock().expect("state lock");
-            return Ok(JobSummary {
+        let summary = |farm: &Mutex<Farm>, complete, seconds, samples: Option<u64>| {
+            let f = farm.lock().expect("farm lock");
+            let s = &f.jobs()[0].live.as_ref().expect("live").state;
+            JobSummary {
                 job_id: spec.id(),
-                complete: true,
-                seconds: 0.0,
+                complete,
+                seconds,
                 resumed_batches,
-                samples_done: samples,
+                samples_done: samples.unwrap_or(s.counters().samples_merged),
                 total_samples: s.total_samples(),
                 counters: s.counters(),
                 stats: s.stats(),
-                output: config.output,
-                already_complete: true,
-            });
+                output: config.output.clone(),
+                already_complete: samples.is_some(),
+            }
+        };
+        if let Some(samples) = already_complete {
+            // Opening found nothing to continue, so its journal holds only a header: it goes as
+            // a finished job's does.
+            retire_journal(&farm, &config)?;
+            drop(lock);
+            return Ok(summary(&farm, true, 0.0, Some(samples)));
         }
         // The stamp of every image this run writes.
         let image_id = spec.image_id();
         let failure = Arc::new(Mutex::new(None::<String>));
         let merged = Arc::new(tokio::sync::Notify::new());
-        let bundle_hash = spec.bundle_hash;
-        let job = tessera_proto::Job {
-            job_id: spec.id(),
-            bundle_hash: bundle_hash.to_vec(),
-            settings: Some((&config.settings).into()),
-            tile_size: config.tile_size,
-            batch_spp: config.batch_spp,
-            estimator_version: tessera_job::ESTIMATOR_VERSION,
-        };
-        let max_message = (config.tile_size as usize).pow(2)
-            * tessera_proto::MAX_SUM_BYTES_PER_PIXEL
-            + tessera_proto::SUBMIT_BYTES_TARGET
-            + (1 << 20);
-        let service = service::CoordinatorService {
-            state: state.clone(),
-            bundle: Arc::new(bundles::BundleServer::new(
-                config.bundle.clone(),
-                config.chunk_bytes,
-            )),
-            bundle_hash,
-            job,
-            events: events.clone(),
-            merged: merged.clone(),
-            journal: journal.clone(),
-            failure: failure.clone(),
-        };
-        let server = CoordinatorServer::new(service)
-            .max_decoding_message_size(max_message)
-            .max_encoding_message_size(config.chunk_bytes.max(1) + (1 << 20));
-        let tokens = TokenCheck::new(config.token.as_deref());
-        let auth_events = events.clone();
-        let server = tonic::service::interceptor::InterceptedService::new(
-            server,
-            move |request: tonic::Request<()>| {
-                if tokens.allows(&request) {
-                    return Ok(request);
-                }
-                auth_events(Event::RequestRejected {
-                    address: request
-                        .remote_addr()
-                        .map_or_else(|| "unknown address".to_string(), |a| a.to_string()),
-                    reason: "missing or wrong token".into(),
-                });
-                Err(tonic::Status::unauthenticated(
-                    "missing or wrong token (pass --token or set TESSERA_TOKEN)",
-                ))
-            },
-        );
         let address = listener.local_addr()?;
-        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let mut builder = tonic::transport::Server::builder()
-            .concurrency_limit_per_connection(64)
-            .max_concurrent_streams(Some(128))
-            // HTTP/2 flow-control windows sized by the measured bandwidth-delay product: the
-            // default 64 KiB window caps a worker 500 ms away at 128 KiB/s of results (about
-            // one tile's sums a second), while a fixed large window would let every
-            // connection buffer that much.
-            .http2_adaptive_window(Some(true))
-            .timeout(Duration::from_secs(60));
-        let router = builder.add_service(server);
-        let until_stopped = async {
-            let _ = stopped.await;
-        };
-        let serving = match &config.tls {
-            Some((cert, key)) => {
-                let acceptor =
-                    listener::tls_acceptor(cert, key).map_err(CoordinatorError::Config)?;
-                let incoming = listener::tls(listener, acceptor, events.clone());
-                tokio::spawn(router.serve_with_incoming_shutdown(incoming, until_stopped))
-            }
-            None => {
-                let incoming = listener::plain(listener, events.clone());
-                tokio::spawn(router.serve_with_incoming_shutdown(incoming, until_stopped))
-            }
-        };
+        let serving = grpc::serve(
+            listener,
+            grpc::Services {
+                farm: farm.clone(),
+                queue: None,
+                events: events.clone(),
+                merged: merged.clone(),
+                failure: failure.clone(),
+            },
+            &grpc::Limits {
+                max_tile: config.tile_size,
+                chunk_bytes: config.chunk_bytes,
+            },
+            config.token.as_deref(),
+            config.tls.as_ref(),
+        )?;
         events(Event::Listening {
             address,
             job_id: spec.id(),
@@ -486,22 +400,22 @@ impl Coordinator {
             if let Some(e) = failure.lock().expect("failure lock").clone() {
                 break Err(CoordinatorError::Persistence(e));
             }
-            if state.lock().expect("state lock").is_complete() {
+            if farm.lock().expect("farm lock").done() {
                 break Ok(true);
             }
             tokio::select! {
                 _ = merged.notified() => {}
                 _ = tick.tick() => {
                     let lost = {
-                        let mut s = state.lock().expect("state lock");
-                        s.expire(Instant::now());
-                        s.take_events()
+                        let mut f = farm.lock().expect("farm lock");
+                        f.tick(Instant::now());
+                        f.take_events()
                     };
                     lost.into_iter().for_each(|e| events(e));
                     if let (Some(at), Some(every)) = (next_checkpoint, config.checkpoint)
                         && Instant::now() >= at
                     {
-                        if let Err(e) = checkpoint(&state, journal.as_ref(), &config, &image_id).await {
+                        if let Err(e) = checkpoint(&farm, &config, &image_id).await {
                             break Err(e);
                         }
                         next_checkpoint = Some(Instant::now() + every);
@@ -514,51 +428,36 @@ impl Coordinator {
         let complete = match outcome {
             Ok(complete) => complete,
             Err(e) => {
-                let _ = stop.send(());
-                let _ = serving.await;
+                serving.stop().await?;
                 return Err(e);
             }
         };
         // The final image, or on shutdown the current one; the journal compacted either way.
-        let written = checkpoint(&state, journal.as_ref(), &config, &image_id).await;
+        let written = checkpoint(&farm, &config, &image_id).await;
         if written.is_ok() && complete {
             // Keep answering for a moment so connected workers learn that the job is done.
             let deadline = Instant::now() + DONE_GRACE;
-            while Instant::now() < deadline && !state.lock().expect("state lock").all_told_done() {
+            while Instant::now() < deadline && !farm.lock().expect("farm lock").all_told_done() {
                 tokio::time::sleep(Duration::from_millis(20)).await;
             }
         }
-        let _ = stop.send(());
-        serving
-            .await
-            .map_err(|e| std::io::Error::other(e.to_string()))??;
+        serving.stop().await?;
         written?;
         if complete {
-            retire_journal(journal, &config)?;
+            retire_journal(&farm, &config)?;
         }
         drop(lock);
-        let s = state.lock().expect("state lock");
-        Ok(JobSummary {
-            job_id: spec.id(),
-            complete,
-            seconds,
-            resumed_batches,
-            samples_done: s.counters().samples_merged,
-            total_samples: s.total_samples(),
-            counters: s.counters(),
-            stats: s.stats(),
-            output: config.output,
-            already_complete: false,
-        })
+        Ok(summary(&farm, complete, seconds, None))
     }
 }
 
 /// The end of a finished job's journal: its writer stopped, and the journal removed unless
 /// `--keep-journal` keeps it.
-fn retire_journal(
-    journal: Option<JournalWriter>,
-    config: &JobConfig,
-) -> Result<(), CoordinatorError> {
+fn retire_journal(farm: &Mutex<Farm>, config: &JobConfig) -> Result<(), CoordinatorError> {
+    let journal = farm.lock().expect("farm lock").jobs_mut()[0]
+        .live
+        .as_mut()
+        .and_then(|l| l.journal.take());
     drop(journal);
     if let (false, Some(dir)) = (config.keep_journal, &config.state_dir) {
         Journal::remove(dir)?;

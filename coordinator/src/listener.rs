@@ -87,6 +87,15 @@ impl Dropped {
 
 /// A TLS acceptor for the certificate chain and private key (PEM), speaking HTTP/2.
 pub(crate) fn tls_acceptor(cert_pem: &[u8], key_pem: &[u8]) -> Result<TlsAcceptor, String> {
+    acceptor(cert_pem, key_pem, &[b"h2"])
+}
+
+/// [`tls_acceptor`] for the dashboard: browsers speak HTTP/2 or HTTP/1.1.
+pub(crate) fn tls_acceptor_http(cert_pem: &[u8], key_pem: &[u8]) -> Result<TlsAcceptor, String> {
+    acceptor(cert_pem, key_pem, &[b"h2", b"http/1.1"])
+}
+
+fn acceptor(cert_pem: &[u8], key_pem: &[u8], alpn: &[&[u8]]) -> Result<TlsAcceptor, String> {
     let chain = CertificateDer::pem_slice_iter(cert_pem)
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| format!("--tls-cert: not a PEM certificate chain ({e})"))?;
@@ -100,7 +109,7 @@ pub(crate) fn tls_acceptor(cert_pem: &[u8], key_pem: &[u8]) -> Result<TlsAccepto
         .with_no_client_auth()
         .with_single_cert(chain, key)
         .map_err(|e| format!("--tls-cert and --tls-key do not make a TLS identity: {e}"))?;
-    config.alpn_protocols = vec![b"h2".to_vec()];
+    config.alpn_protocols = alpn.iter().map(|p| p.to_vec()).collect();
     Ok(TlsAcceptor::from(Arc::new(config)))
 }
 

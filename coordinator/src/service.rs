@@ -1,6 +1,6 @@
-//! The gRPC edge: converts wire messages to the job state's calls and back. Every incoming
-//! message is validated; a bad one is rejected with `invalid_argument`, logged with the
-//! worker's address, and never merged.
+//! The gRPC edge of the workers' service: converts wire messages to the farm's calls and back.
+//! Every incoming message is validated; a bad one is rejected with `invalid_argument`, logged
+//! with the worker's address, and never merged.
 
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -8,32 +8,28 @@ use std::time::Instant;
 use tessera_job::{BatchId, ESTIMATOR_VERSION, PathStats};
 use tessera_proto::coordinator_server::Coordinator;
 use tessera_proto::{
-    BundleManifest, FetchChunksRequest, FetchManifestRequest, HeartbeatReply, HeartbeatRequest,
-    Job, JoinReply, JoinRequest, LeaseReply, LeaseRequest, LeaveReply, LeaveRequest,
-    PROTOCOL_VERSION, SubmitReply, SubmitRequest,
+    BundleManifest, DescribeJobRequest, FetchChunksRequest, FetchManifestRequest, HeartbeatReply,
+    HeartbeatRequest, Job, JoinReply, JoinRequest, LeaseReply, LeaseRequest, LeaveReply,
+    LeaveRequest, PROTOCOL_VERSION, SubmitReply, SubmitRequest,
 };
 use tonic::{Request, Response, Status};
 
 use crate::bundles::BundleServer;
 use crate::events::{Event, Events};
-use crate::job::{JobState, RequestError, SubmitOutcome};
-use crate::journal::{Coverage, JournalWriter};
+use crate::farm::Farm;
+use crate::job::{RequestError, SubmitOutcome};
+use crate::journal::Coverage;
 
 /// Milliseconds a worker with nothing to do waits before asking again.
 pub const RETRY_AFTER_MS: u32 = 200;
 
 pub struct CoordinatorService {
-    pub(crate) state: Arc<Mutex<JobState>>,
-    pub(crate) bundle: Arc<BundleServer>,
-    pub(crate) bundle_hash: [u8; 32],
-    pub(crate) job: Job,
+    pub(crate) farm: Arc<Mutex<Farm>>,
     pub(crate) events: Events,
     /// Woken whenever a batch is merged (the run loop checks for completion) or the journal
     /// fails.
     pub(crate) merged: Arc<tokio::sync::Notify>,
-    /// Where merged batches are made durable before they are acknowledged (`None`: no journal).
-    pub(crate) journal: Option<JournalWriter>,
-    /// Set when the journal cannot be written: the coordinator must stop.
+    /// Set when a journal cannot be written: the coordinator must stop.
     pub(crate) failure: Arc<Mutex<Option<String>>>,
 }
 
@@ -43,31 +39,32 @@ fn peer<T>(r: &Request<T>) -> String {
 }
 
 impl CoordinatorService {
-    /// A bundle request counts as the worker's heartbeat; only the job's bundle is served.
-    fn check_bundle_request(
+    fn farm(&self) -> std::sync::MutexGuard<'_, Farm> {
+        self.farm.lock().expect("farm lock")
+    }
+
+    /// A bundle request counts as the worker's heartbeat; only a live job's bundle is served.
+    fn bundle_for(
         &self,
         worker_id: &str,
         bundle_hash: &[u8],
         address: &str,
-    ) -> Result<(), Status> {
-        {
-            let mut state = self.state.lock().expect("state lock");
-            state
-                .heartbeat(worker_id, Instant::now())
-                .map_err(|e| self.status(e, address))?;
-        }
-        if bundle_hash != self.bundle_hash {
+    ) -> Result<Arc<BundleServer>, Status> {
+        let found = self
+            .farm()
+            .bundle(worker_id, bundle_hash, Instant::now())
+            .map_err(|e| self.status(e, address))?;
+        found.ok_or_else(|| {
             (self.events)(Event::RequestRejected {
                 address: address.to_string(),
                 reason: "a bundle request for an unknown content hash".into(),
             });
-            return Err(Status::not_found("no bundle with that content hash"));
-        }
-        Ok(())
+            Status::not_found("no bundle with that content hash")
+        })
     }
 
-    fn flush_events(&self, state: &mut JobState) {
-        for e in state.take_events() {
+    fn flush_events(&self, farm: &mut Farm) {
+        for e in farm.take_events() {
             (self.events)(e);
         }
     }
@@ -99,7 +96,7 @@ impl Coordinator for CoordinatorService {
             ))
         } else if r.estimator_version != ESTIMATOR_VERSION {
             Some(format!(
-                "estimator version mismatch: the worker renders estimator version {}, this job's sums come from version {ESTIMATOR_VERSION}; run workers of the coordinator's build",
+                "estimator version mismatch: the worker renders estimator version {}, this coordinator's jobs come from version {ESTIMATOR_VERSION}; run workers of the coordinator's build",
                 r.estimator_version
             ))
         } else {
@@ -112,21 +109,35 @@ impl Coordinator for CoordinatorService {
             });
             return Err(Status::failed_precondition(message));
         }
-        let mut state = self.state.lock().expect("state lock");
+        let mut farm = self.farm();
         let name = if r.worker_name.is_empty() {
             "unnamed"
         } else {
             r.worker_name.as_str()
         };
-        let worker_id = state
+        let worker_id = farm
             .join(name, &address, r.threads, Instant::now())
             .map_err(|e| Status::resource_exhausted(e.to_string()))?;
-        self.flush_events(&mut state);
+        self.flush_events(&mut farm);
         Ok(Response::new(JoinReply {
             protocol_version: PROTOCOL_VERSION,
             worker_id,
-            job: Some(self.job.clone()),
+            job: farm.first_job(),
         }))
+    }
+
+    async fn describe_job(
+        &self,
+        request: Request<DescribeJobRequest>,
+    ) -> Result<Response<Job>, Status> {
+        let address = peer(&request);
+        let r = request.into_inner();
+        let job = self
+            .farm()
+            .describe(&r.worker_id, &r.job_id, Instant::now())
+            .map_err(|e| self.status(e, &address))?;
+        job.map(Response::new)
+            .ok_or_else(|| Status::not_found(format!("no live job {:?}", r.job_id)))
     }
 
     async fn fetch_manifest(
@@ -135,8 +146,8 @@ impl Coordinator for CoordinatorService {
     ) -> Result<Response<BundleManifest>, Status> {
         let address = peer(&request);
         let r = request.into_inner();
-        self.check_bundle_request(&r.worker_id, &r.bundle_hash, &address)?;
-        Ok(Response::new(self.bundle.manifest().await))
+        let bundle = self.bundle_for(&r.worker_id, &r.bundle_hash, &address)?;
+        Ok(Response::new(bundle.manifest().await))
     }
 
     type FetchChunksStream =
@@ -148,26 +159,22 @@ impl Coordinator for CoordinatorService {
     ) -> Result<Response<Self::FetchChunksStream>, Status> {
         let address = peer(&request);
         let r = request.into_inner();
-        self.check_bundle_request(&r.worker_id, &r.bundle_hash, &address)?;
-        let hashes = self
-            .bundle
-            .check_request(&r.chunks)
-            .await
-            .map_err(|reason| {
-                (self.events)(Event::RequestRejected {
-                    address: address.clone(),
-                    reason: reason.clone(),
-                });
-                Status::invalid_argument(reason)
-            })?;
-        Ok(Response::new(self.bundle.stream(hashes)))
+        let bundle = self.bundle_for(&r.worker_id, &r.bundle_hash, &address)?;
+        let hashes = bundle.check_request(&r.chunks).await.map_err(|reason| {
+            (self.events)(Event::RequestRejected {
+                address: address.clone(),
+                reason: reason.clone(),
+            });
+            Status::invalid_argument(reason)
+        })?;
+        Ok(Response::new(bundle.stream(hashes)))
     }
 
     async fn lease(&self, request: Request<LeaseRequest>) -> Result<Response<LeaseReply>, Status> {
         let address = peer(&request);
         let r = request.into_inner();
-        let mut state = self.state.lock().expect("state lock");
-        let outcome = state
+        let mut farm = self.farm();
+        let outcome = farm
             .lease(
                 &r.worker_id,
                 r.samples_per_second,
@@ -175,21 +182,26 @@ impl Coordinator for CoordinatorService {
                 Instant::now(),
             )
             .map_err(|e| self.status(e, &address))?;
-        let plan = state.plan();
-        let batches = outcome
-            .batches
-            .iter()
-            .map(|b| tessera_proto::Batch::from(&plan.work_item(*b)))
-            .collect::<Vec<_>>();
-        let retry_after_ms = if batches.is_empty() && !outcome.job_done {
+        let batches = match farm.live(&outcome.job_id) {
+            Some(live) => outcome
+                .batches
+                .iter()
+                .map(|b| tessera_proto::Batch {
+                    job_id: outcome.job_id.clone(),
+                    ..tessera_proto::Batch::from(&live.state.plan().work_item(*b))
+                })
+                .collect::<Vec<_>>(),
+            None => Vec::new(),
+        };
+        let retry_after_ms = if batches.is_empty() && !outcome.done {
             RETRY_AFTER_MS
         } else {
             0
         };
-        self.flush_events(&mut state);
+        self.flush_events(&mut farm);
         Ok(Response::new(LeaseReply {
             batches,
-            job_done: outcome.job_done,
+            job_done: outcome.done,
             retry_after_ms,
         }))
     }
@@ -200,9 +212,9 @@ impl Coordinator for CoordinatorService {
     ) -> Result<Response<HeartbeatReply>, Status> {
         let address = peer(&request);
         let r = request.into_inner();
-        let mut state = self.state.lock().expect("state lock");
-        let job_done = state
-            .heartbeat(&r.worker_id, Instant::now())
+        let job_done = self
+            .farm()
+            .heartbeat(&r.worker_id, r.busy, Instant::now())
             .map_err(|e| self.status(e, &address))?;
         Ok(Response::new(HeartbeatReply { job_done }))
     }
@@ -229,31 +241,40 @@ impl Coordinator for CoordinatorService {
         let mut durable = Vec::new();
         let mut refused: Option<Status> = None;
         let job_done = {
-            let mut state = self.state.lock().expect("state lock");
+            let mut farm = self.farm();
             for b in r.batches {
                 let stats = b.stats.map_or_else(PathStats::default, PathStats::from);
                 let batch = BatchId {
                     tile: b.tile,
                     pass: b.pass,
                 };
-                let outcome =
-                    match state.submit(&r.worker_id, batch, &b.sums, stats, Instant::now()) {
-                        Ok(o) => o,
-                        Err(e @ RequestError::UnknownWorker(_)) => {
-                            return Err(self.status(e, &address));
-                        }
-                        Err(e) => {
-                            // Logged and counted; the others still count.
-                            let status = self.status(e, &address);
-                            refused.get_or_insert(status);
-                            merged.push(false);
-                            continue;
-                        }
-                    };
+                let outcome = match farm.submit(
+                    &r.worker_id,
+                    &b.job_id,
+                    batch,
+                    &b.sums,
+                    stats,
+                    Instant::now(),
+                ) {
+                    Ok(o) => o,
+                    Err(e @ RequestError::UnknownWorker(_)) => {
+                        return Err(self.status(e, &address));
+                    }
+                    Err(e) => {
+                        // Logged and counted; the others still count.
+                        let status = self.status(e, &address);
+                        refused.get_or_insert(status);
+                        merged.push(false);
+                        continue;
+                    }
+                };
                 // Queue the journal record under the lock, so appends and snapshots keep their
                 // order.
-                if let (Some(j), SubmitOutcome::Merged) = (&self.journal, outcome) {
-                    let range = state.plan().batch_range(batch);
+                if outcome == SubmitOutcome::Merged
+                    && let Some(live) = farm.live(&b.job_id)
+                    && let Some(j) = &live.journal
+                {
+                    let range = live.state.plan().batch_range(batch);
                     durable.push(j.queue_append(
                         Coverage {
                             batch,
@@ -265,9 +286,13 @@ impl Coordinator for CoordinatorService {
                 }
                 merged.push(outcome == SubmitOutcome::Merged);
             }
-            self.flush_events(&mut state);
-            (self.events)(state.progress());
-            state.is_complete()
+            self.flush_events(&mut farm);
+            if farm.is_single()
+                && let Some(live) = farm.jobs().first().and_then(|j| j.live.as_ref())
+            {
+                (self.events)(live.state.progress());
+            }
+            farm.done()
         };
         if merged.iter().any(|m| *m) {
             // The run loop may see the job complete now: what it does next (the final image and
@@ -296,11 +321,10 @@ impl Coordinator for CoordinatorService {
     async fn leave(&self, request: Request<LeaveRequest>) -> Result<Response<LeaveReply>, Status> {
         let address = peer(&request);
         let r = request.into_inner();
-        let mut state = self.state.lock().expect("state lock");
-        state
-            .leave(&r.worker_id, &r.reason)
+        let mut farm = self.farm();
+        farm.leave(&r.worker_id, &r.reason)
             .map_err(|e| self.status(e, &address))?;
-        self.flush_events(&mut state);
+        self.flush_events(&mut farm);
         Ok(Response::new(LeaveReply {}))
     }
 }

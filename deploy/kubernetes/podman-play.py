@@ -8,11 +8,10 @@ podman lacks the piece:
     host folder (the state survives the pod, as a persistent volume does);
   - the Secret's token becomes a literal value of the env var (as the kubelet would set it);
   - the Service's name becomes 127.0.0.1 (host networking: no cluster DNS);
-  - the scenes volume is the repository's scenes/ folder;
   - no port mappings (host networking has none to map), probes by port number;
-  - `$(VAR)` in args expanded from the env, as the kubelet does (podman 4.3 does not);
   - rlimits of 4096 in a containers.conf of its own (the runtime here refuses the defaults).
-Then it waits for the coordinator's job to finish and checks the EXR against `tessera render`.
+Then it submits a scene to the coordinator with this repository's `tessera submit --wait`,
+checks /healthz, and checks the EXR against `tessera render`.
 
     deploy/kubernetes/podman-play.py [--spp 16] [--workers 2]
 
@@ -24,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.request
 
 import yaml
 
@@ -53,23 +53,13 @@ def main():
     pod = coordinator["spec"]["template"]
     c = pod["spec"]["containers"][0]
     literal_token(c)
-    for e in c["env"]:
-        if e["name"] == "SCENE":
-            e["value"] = a.scene
-        if e["name"] == "SPP":
-            e["value"] = a.spp
-    # The kubelet expands $(VAR) in args from the container's env; podman 4.3 does not.
-    values = {e["name"]: e["value"] for e in c["env"] if "value" in e}
-    for k, v in values.items():
-        c["args"] = [x.replace(f"$({k})", v) for x in c["args"]]
     # Host networking: no port mappings; probes by number.
     ports = {p["name"]: p["containerPort"] for p in c.pop("ports", [])}
     for probe in ("readinessProbe", "livenessProbe"):
-        sock = c[probe]["tcpSocket"]
-        sock["port"] = ports.get(sock["port"], sock["port"])
+        get = c[probe]["httpGet"]
+        get["port"] = ports.get(get["port"], get["port"])
     pod["spec"]["volumes"] = [
         {"name": "state", "hostPath": {"path": state, "type": "Directory"}},
-        {"name": "scenes", "hostPath": {"path": os.path.join(ROOT, "scenes"), "type": "Directory"}},
     ]
     played.append({"apiVersion": "apps/v1", "kind": "Deployment",
                    "metadata": {"name": "tessera-coordinator"},
@@ -95,31 +85,24 @@ def main():
         f.write('[containers]\ndefault_ulimits = ["nofile=4096:4096", "nproc=4096:4096"]\n')
     os.environ["CONTAINERS_CONF"] = conf
     subprocess.run(podman + ["kube", "play", "--network", "host", kube], check=True)
+    tessera = os.path.join(ROOT, "target", "release", "tessera")
+    out = os.path.join(state, "farm.exr")
     try:
-        out = os.path.join(state, "cornell-box.exr")
-        deadline = time.time() + 300
-        while not os.path.exists(out):
-            if time.time() > deadline:
-                sys.exit("the coordinator wrote no image in 300 s")
-            status = subprocess.run(podman + ["ps", "-a", "--format", "{{.Names}} {{.Status}}"],
-                                    capture_output=True, text=True).stdout
-            if any("coordinator" in l and "Exited" in l for l in status.splitlines()):
-                print(subprocess.run(podman + ["logs", "tessera-coordinator-pod-0-coordinator"],
-                                     capture_output=True, text=True).stderr)
-                sys.exit("the coordinator exited without an image")
-            time.sleep(1)
-        # Done when the coordinator says so (the Deployment then restarts it: it finds the
-        # image finished and exits again, as a StatefulSet's pod would).
+        deadline = time.time() + 60
         while True:
-            logs = subprocess.run(podman + ["logs", "tessera-coordinator-pod-0-coordinator"],
-                                  capture_output=True, text=True)
-            lines = (logs.stdout + logs.stderr).splitlines()
-            if any(" rendered " in l for l in lines):
+            try:
+                health = urllib.request.urlopen("http://127.0.0.1:8080/healthz", timeout=2).read()
+                print("healthz:", health.decode().strip())
                 break
-            if time.time() > deadline:
-                sys.exit("the job did not finish in 300 s")
-            time.sleep(1)
-        print("\n".join(l for l in lines if "joined" in l or " rendered " in l))
+            except OSError:
+                if time.time() > deadline:
+                    sys.exit("the coordinator's /healthz did not answer in 60 s")
+                time.sleep(1)
+        env = dict(os.environ, TESSERA_TOKEN=token)
+        subprocess.run([tessera, "submit", os.path.join(ROOT, "scenes", a.scene), "--spp", a.spp,
+                        "--coordinator", "http://127.0.0.1:7878", "--wait", "-o", out],
+                       check=True, env=env, timeout=300)
+        subprocess.run([tessera, "jobs", "--coordinator", "http://127.0.0.1:7878"], env=env)
     finally:
         subprocess.run(podman + ["kube", "down", kube])
     reference = os.path.join(state, "reference.exr")

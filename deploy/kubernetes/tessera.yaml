@@ -1,23 +1,16 @@
-# tessera on Kubernetes: the coordinator as a StatefulSet (its journal and token on a persistent
-# volume, so a rescheduled pod resumes the job), a Service in front of it, the token in a Secret,
-# and the workers as a Deployment (scale with `kubectl scale deploy/tessera-worker --replicas N`,
-# or hpa.yaml). The image is the one deploy/container/build.sh makes; push it where your cluster
-# pulls from and set `image:` below.
+# tessera on Kubernetes: the coordinator as a long-lived service in a StatefulSet (its queue of
+# jobs, their journals and images on a persistent volume, so a rescheduled pod carries on every
+# job), a Service in front of it (gRPC for workers and `tessera submit`, HTTP for the dashboard,
+# /metrics and /healthz), the token in a Secret, and the workers as a Deployment (scale with
+# `kubectl scale deploy/tessera-worker --replicas N`, or hpa.yaml); they stay between jobs. The
+# image is the one deploy/container/build.sh makes; push it where your cluster pulls from and set
+# `image:` below.
 #
 #   kubectl create secret generic tessera-token --from-literal=token=$(head -c 16 /dev/urandom | od -An -tx1 | tr -d ' \n')
 #   kubectl apply -f tessera.yaml
-#
-# Scenes: put the scene's folder on the `tessera-scenes` volume and name its file in SCENE.
----
-apiVersion: v1
-kind: PersistentVolumeClaim
-metadata:
-  name: tessera-scenes
-spec:
-  accessModes: [ReadOnlyMany]
-  resources:
-    requests:
-      storage: 10Gi
+#   kubectl port-forward svc/tessera-coordinator 7878 8080 &
+#   TESSERA_TOKEN=… tessera submit scene.toml --coordinator http://127.0.0.1:7878 --spp 1024
+#   open http://127.0.0.1:8080/ (the dashboard; log in with the token)
 ---
 apiVersion: v1
 kind: Service
@@ -30,6 +23,9 @@ spec:
     - name: grpc
       port: 7878
       targetPort: grpc
+    - name: http
+      port: 8080
+      targetPort: http
 ---
 apiVersion: apps/v1
 kind: StatefulSet
@@ -45,46 +41,32 @@ spec:
     metadata:
       labels: {app: tessera, role: coordinator}
     spec:
-      # SIGTERM writes the current image and keeps the journal; the next pod resumes.
+      # SIGTERM compacts every job's journal; the next pod carries on the queue.
       terminationGracePeriodSeconds: 60
       containers:
         - name: coordinator
           image: localhost/tessera:latest
           imagePullPolicy: IfNotPresent
-          args:
-            - coordinator
-            - /scenes/$(SCENE)
-            - --listen
-            - 0.0.0.0:7878
-            - -o
-            - /state/$(OUTPUT)
-            - --spp
-            - $(SPP)
+          args: [coordinator, --listen, "0.0.0.0:7878", --state, /state, --http, "0.0.0.0:8080"]
           env:
-            - {name: SCENE, value: cornell-box/scene.toml}
-            - {name: OUTPUT, value: cornell-box.exr}
-            - {name: SPP, value: "1024"}
             - name: TESSERA_TOKEN
               valueFrom:
                 secretKeyRef: {name: tessera-token, key: token}
           ports:
             - {name: grpc, containerPort: 7878}
-          # Until the service issue brings /healthz: the gRPC port accepting connections.
+            - {name: http, containerPort: 8080}
+          # /healthz answers (without the token) while the service's state can be locked.
           readinessProbe:
-            tcpSocket: {port: grpc}
+            httpGet: {path: /healthz, port: http}
             periodSeconds: 5
           livenessProbe:
-            tcpSocket: {port: grpc}
+            httpGet: {path: /healthz, port: http}
             initialDelaySeconds: 10
             periodSeconds: 20
           resources:
             requests: {cpu: 500m, memory: 1Gi}
           volumeMounts:
             - {name: state, mountPath: /state}
-            - {name: scenes, mountPath: /scenes, readOnly: true}
-      volumes:
-        - name: scenes
-          persistentVolumeClaim: {claimName: tessera-scenes, readOnly: true}
   volumeClaimTemplates:
     - metadata:
         name: state

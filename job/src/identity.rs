@@ -68,6 +68,19 @@ impl JobSpec {
         hex(&h.finalize()[..12])
     }
 
+    /// The id of the job in a long-lived coordinator's queue: [`id`](Self::id) and the sample
+    /// count. Two submissions of one scene at different sample counts are two jobs (two
+    /// images); the same submission twice is one.
+    pub fn queued_id(&self) -> String {
+        let mut h = Sha256::new();
+        h.update(b"tessera-queued-v1");
+        for part in [self.id(), self.settings.spp.to_string()] {
+            h.update((part.len() as u64).to_le_bytes());
+            h.update(part.as_bytes());
+        }
+        hex(&h.finalize()[..12])
+    }
+
     /// The job's id: the first 12 bytes, in hex, of a hash of [`identity`](Self::identity).
     pub fn id(&self) -> String {
         let mut h = Sha256::new();
@@ -80,6 +93,12 @@ impl JobSpec {
         }
         hex(&h.finalize()[..12])
     }
+}
+
+/// The first 12 hex digits of a job id: what people read and type (commands accept any unique
+/// prefix).
+pub fn short_id(id: &str) -> &str {
+    id.get(..12).unwrap_or(id)
 }
 
 /// Lower-case hex of `bytes`.

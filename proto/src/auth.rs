@@ -62,6 +62,17 @@ impl TokenCheck {
         self.expected.is_some()
     }
 
+    /// Whether an `authorization` header's value may pass (`Bearer TOKEN`).
+    pub fn allows_header(&self, value: &[u8]) -> bool {
+        self.expected
+            .is_none_or(|expected| digest(value).ct_eq(&expected).into())
+    }
+
+    /// Whether a bare token (a dashboard's cookie or login form) may pass.
+    pub fn allows_token(&self, token: &str) -> bool {
+        self.allows_header(bearer(token).as_bytes())
+    }
+
     /// Whether `request` may pass.
     pub fn allows<T>(&self, request: &tonic::Request<T>) -> bool {
         let Some(expected) = &self.expected else {

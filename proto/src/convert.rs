@@ -108,6 +108,7 @@ impl From<&WorkItem> for wire::Batch {
             height: w.tile.height,
             sample_begin: w.samples.start,
             sample_end: w.samples.end,
+            job_id: String::new(),
         }
     }
 }

@@ -10,7 +10,7 @@ pub mod wire;
 pub use wire::*;
 
 /// The protocol version this build speaks. Bump it on any incompatible change of render.proto.
-pub const PROTOCOL_VERSION: u32 = 5;
+pub const PROTOCOL_VERSION: u32 = 6;
 
 /// The most bytes a pixel's sums can take in `BatchSums.sums` (see render.proto).
 pub const MAX_SUM_BYTES_PER_PIXEL: usize = tessera_job::sums::MAX_BYTES_PER_PIXEL;

@@ -55,6 +55,15 @@ pub(crate) async fn connect(
     token: &TokenInterceptor,
     ca: Option<&[u8]>,
 ) -> Result<Client, Failure> {
+    let channel = channel(url, ca).await?;
+    Ok(CoordinatorClient::with_interceptor(channel, token.clone())
+        .max_decoding_message_size(MAX_MESSAGE)
+        .max_encoding_message_size(MAX_MESSAGE))
+}
+
+/// A connection to the coordinator at `url` (TLS with `ca`), its URL checked first; a failure
+/// explained by its cause and the fix.
+pub(crate) async fn channel(url: &str, ca: Option<&[u8]>) -> Result<Channel, Failure> {
     check_url(url, ca.is_some()).map_err(Failure::Setup)?;
     let mut endpoint = Endpoint::from_shared(url.to_string())
         .map_err(|e| Failure::Setup(format!("--coordinator {url}: {}", causes(&e))))?;
@@ -73,7 +82,7 @@ pub(crate) async fn connect(
             )
             .map_err(|e| Failure::Setup(format!("TLS set-up for {url}: {}", causes(&e))))?;
     }
-    let channel = endpoint
+    endpoint
         .connect_timeout(Duration::from_secs(3))
         .tcp_nodelay(true)
         // Windows that grow to the link's bandwidth-delay product (the bundle comes this way;
@@ -81,10 +90,7 @@ pub(crate) async fn connect(
         .http2_adaptive_window(true)
         .connect()
         .await
-        .map_err(|e| explain(url, &causes(&e)))?;
-    Ok(CoordinatorClient::with_interceptor(channel, token.clone())
-        .max_decoding_message_size(MAX_MESSAGE)
-        .max_encoding_message_size(MAX_MESSAGE))
+        .map_err(|e| explain(url, &causes(&e)))
 }
 
 /// A connection failure to `url` as its cause and its fix, from the error's text `causes`

@@ -7,31 +7,29 @@
 //! The estimator itself is `tessera-render`, which knows nothing of this crate or of gRPC.
 
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 mod backoff;
 pub mod cache;
 mod client;
 pub mod events;
+mod scenes;
 mod session;
 mod summary;
 
 pub use events::{Event, Events, Severity};
 pub use session::HEARTBEAT;
 pub use summary::{StopReason, WorkerSummary};
-use tessera_job::bundle::{Assembly, ChunkHash, Manifest};
-use tessera_job::{Bundle, ESTIMATOR_VERSION, RenderSettings};
+use tessera_job::ESTIMATOR_VERSION;
 use tessera_proto::auth::TokenInterceptor;
-use tessera_proto::{
-    FetchChunksRequest, FetchManifestRequest, JoinRequest, LeaveRequest, PROTOCOL_VERSION,
-};
-use tessera_render::{LightSamplers, Scene};
+use tessera_proto::{JoinRequest, LeaveRequest, PROTOCOL_VERSION};
+use tessera_render::Scene;
 use tokio::sync::watch;
 use tonic::Code;
 
 use crate::backoff::Backoff;
-use crate::client::{Client, Failure, connect, explain_with};
+use crate::client::{Failure, connect, explain_with};
 
 /// Why a join failed.
 enum JoinFailure {
@@ -51,6 +49,7 @@ impl From<Failure> for JoinFailure {
         }
     }
 }
+use crate::scenes::{Loader, Scenes, fetch_bundle};
 use crate::session::{Session, SessionEnd};
 use crate::summary::Totals;
 
@@ -100,10 +99,15 @@ pub async fn run(
             .map_err(|e| WorkerError::Fatal(format!("cannot start render threads: {e}")))?,
     );
     let token = TokenInterceptor::new(config.token.as_deref()).map_err(WorkerError::Fatal)?;
-    let mut scenes: HashMap<Vec<u8>, Arc<Scene>> = HashMap::new();
+    // Scenes by bundle hash, kept across jobs and reconnections.
+    let scenes: Scenes = Arc::new(Mutex::new(HashMap::new()));
     if let Some((hash, scene)) = &config.preloaded {
-        scenes.insert(hash.to_vec(), scene.clone());
+        scenes
+            .lock()
+            .expect("scenes lock")
+            .insert(hash.to_vec(), scene.clone());
     }
+    let cache = config.cache.map(Arc::new);
     let mut backoff = Backoff::new();
     let mut totals = Totals::default();
     let mut failures = 0u32;
@@ -138,23 +142,9 @@ pub async fn run(
                     }
                 })?
                 .into_inner();
-            let job = joined
-                .job
-                .ok_or(JoinFailure::Passing("the coordinator sent no job".into()))?;
-            if job.estimator_version != ESTIMATOR_VERSION {
-                return Err(JoinFailure::Refused(format!(
-                    "the job's sums come from estimator version {}, this worker renders version {ESTIMATOR_VERSION}",
-                    job.estimator_version
-                )));
-            }
-            let settings = RenderSettings::try_from(
-                job.settings
-                    .ok_or(JoinFailure::Passing("the job carries no settings".into()))?,
-            )
-            .map_err(|e| JoinFailure::Passing(format!("the job's settings: {e}")))?;
-            Ok::<_, JoinFailure>((client, joined.worker_id, job, settings))
+            Ok::<_, JoinFailure>((client, joined.worker_id, joined.job))
         };
-        let (mut client, worker_id, job, settings) = match attempt.await {
+        let (mut client, worker_id, first_job) = match attempt.await {
             Ok(x) => x,
             Err(JoinFailure::Refused(why)) => return Err(WorkerError::Refused(why)),
             Err(JoinFailure::Setup(why)) => return Err(WorkerError::Fatal(why)),
@@ -186,14 +176,12 @@ pub async fn run(
         joined_before = true;
         backoff.reset();
         if config.prefetch_only {
-            match fetch_bundle(
-                &mut client,
-                &worker_id,
-                &job.bundle_hash,
-                config.cache.as_ref(),
-            )
-            .await
-            {
+            let Some(job) = first_job else {
+                return Err(WorkerError::Fatal(
+                    "the coordinator has no job whose scene could be prefetched".into(),
+                ));
+            };
+            match fetch_bundle(&mut client, &worker_id, &job.bundle_hash, cache.as_deref()).await {
                 Ok((_, fetched)) => {
                     events(fetched);
                     let _ = client
@@ -211,44 +199,20 @@ pub async fn run(
                 }
             }
         }
-        let scene = match scenes.get(&job.bundle_hash) {
-            Some(s) => s.clone(),
-            None => match fetch_scene(
-                &mut client,
-                &worker_id,
-                &job.bundle_hash,
-                config.cache.as_ref(),
-                &events,
-            )
-            .await
-            {
-                Ok(s) => {
-                    events(Event::SceneLoaded {
-                        name: s.name.clone(),
-                        triangles: s.triangle_count(),
-                        job_id: job.job_id.clone(),
-                    });
-                    scenes.insert(job.bundle_hash.clone(), s.clone());
-                    s
-                }
-                Err(e) => {
-                    events(Event::SceneFailed { error: e });
-                    tokio::time::sleep(backoff.wait()).await;
-                    continue;
-                }
-            },
-        };
         events(Event::Joined {
             worker_id: worker_id.clone(),
-            job_id: job.job_id.clone(),
+            job_id: first_job.map(|j| j.job_id).unwrap_or_default(),
             coordinator: config.coordinator.clone(),
         });
         let session = Session {
             client,
             worker_id,
-            lights: Arc::new(LightSamplers::new(settings.light_sampler, &scene.emitters)),
-            scene,
-            settings,
+            jobs: HashMap::new(),
+            loader: Loader {
+                scenes: scenes.clone(),
+                cache: cache.clone(),
+                events: events.clone(),
+            },
             pool: pool.clone(),
             threads: config.threads,
             events: events.clone(),
@@ -268,96 +232,13 @@ pub async fn run(
     }
 }
 
-/// Fetch the bundle (see [`fetch_bundle`]), then load the scene (BVH included) off the async
-/// threads.
-async fn fetch_scene(
-    client: &mut Client,
-    worker_id: &str,
-    hash: &[u8],
-    cache: Option<&cache::ChunkCache>,
-    events: &Events,
-) -> Result<Arc<Scene>, String> {
-    let (bundle, fetched) = fetch_bundle(client, worker_id, hash, cache).await?;
-    events(fetched);
-    let scene = tokio::task::spawn_blocking(move || Scene::load_owned(bundle))
-        .await
-        .map_err(|e| e.to_string())?
-        .map_err(|e| e.to_string())?;
-    Ok(Arc::new(scene))
-}
-
-/// Fetch the bundle with content hash `hash`: its manifest, then only the chunks the cache
-/// lacks (streamed; each checked against its hash and stored), the rest read from the cache;
-/// the whole checked against `hash`. Returns it and the [`Event::BundleFetched`] to publish.
-async fn fetch_bundle(
-    client: &mut Client,
-    worker_id: &str,
-    hash: &[u8],
-    cache: Option<&cache::ChunkCache>,
-) -> Result<(Bundle, Event), String> {
-    let start = Instant::now();
-    let manifest = client
-        .fetch_manifest(FetchManifestRequest {
-            worker_id: worker_id.to_string(),
-            bundle_hash: hash.to_vec(),
-        })
-        .await
-        .map_err(|s| format!("fetching the bundle's manifest: {}", s.message()))?
-        .into_inner();
-    let manifest =
-        Manifest::try_from(manifest).map_err(|e| format!("the bundle's manifest: {e}"))?;
-    let mut assembly = Assembly::new(&manifest).map_err(|e| e.to_string())?;
-    let distinct: Vec<ChunkHash> = manifest.distinct_chunks().iter().map(|d| d.0).collect();
-    if let Some(cache) = cache {
-        for h in &distinct {
-            if let Some(bytes) = cache.get(h) {
-                assembly.place(h, &bytes).map_err(|e| e.to_string())?;
-            }
-        }
-    }
-    let missing: Vec<ChunkHash> = distinct
-        .iter()
-        .copied()
-        .filter(|h| assembly.needs(h))
-        .collect();
-    let mut fetched_bytes = 0u64;
-    if !missing.is_empty() {
-        let mut stream = client
-            .fetch_chunks(FetchChunksRequest {
-                worker_id: worker_id.to_string(),
-                bundle_hash: hash.to_vec(),
-                chunks: missing.iter().map(|h| h.to_vec()).collect(),
-            })
-            .await
-            .map_err(|s| format!("fetching the bundle's chunks: {}", s.message()))?
-            .into_inner();
-        while let Some(chunk) = stream
-            .message()
-            .await
-            .map_err(|s| format!("fetching the bundle's chunks: {}", s.message()))?
-        {
-            let h = ChunkHash::try_from(chunk.hash.as_slice())
-                .map_err(|_| "the coordinator sent a chunk hash of the wrong length")?;
-            assembly.place(&h, &chunk.data).map_err(|e| e.to_string())?;
-            fetched_bytes += chunk.data.len() as u64;
-            if let Some(cache) = cache {
-                cache.put(&h, &chunk.data)?;
-            }
-        }
-    }
-    let bundle = assembly.finish().map_err(|e| e.to_string())?;
-    if bundle.content_hash().as_slice() != hash {
-        return Err("the bundle received does not match its content hash".into());
-    }
-    if let Some(cache) = cache {
-        cache.evict(&distinct.iter().copied().collect());
-    }
-    let fetched = Event::BundleFetched {
-        bytes: manifest.size(),
-        chunks: distinct.len(),
-        fetched_chunks: missing.len(),
-        fetched_bytes,
-        seconds: start.elapsed().as_secs_f64(),
-    };
-    Ok((bundle, fetched))
+/// A connection to the coordinator at `url` (TLS with the authority `ca`, PEM) for the
+/// operator's commands; the error explains the cause and the fix.
+pub async fn connect_channel(
+    url: &str,
+    ca: Option<&[u8]>,
+) -> Result<tonic::transport::Channel, String> {
+    client::channel(url, ca).await.map_err(|f| match f {
+        Failure::Setup(m) | Failure::Passing(m) => m,
+    })
 }

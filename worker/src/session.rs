@@ -3,23 +3,24 @@
 //! each acknowledgement), until the job is done, the worker is interrupted or the connection is
 //! lost.
 
+use std::collections::HashMap;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use tessera_job::sums::encode_sums;
-use tessera_job::{PathStats, RenderSettings, WorkItem};
+use tessera_job::{PathStats, WorkItem};
 use tessera_proto::{
     BatchSums, HeartbeatRequest, LeaseRequest, LeaveRequest, MAX_BATCHES_PER_SUBMIT,
     SUBMIT_BYTES_TARGET, SubmitRequest,
 };
 use tessera_render::render::render_tile;
-use tessera_render::{LightSamplers, Scene};
 use tokio::sync::{mpsc, watch};
 use tonic::Code;
 
 use crate::client::Client;
 use crate::events::{Event, Events};
+use crate::scenes::{JobContext, Loader};
 use crate::summary::Totals;
 
 /// How often a rendering worker tells the coordinator it is alive.
@@ -46,6 +47,7 @@ pub(crate) enum SessionEnd {
 }
 
 struct BatchResult {
+    job_id: String,
     work: WorkItem,
     sums: Result<(Vec<u8>, PathStats), String>,
     samples: u64,
@@ -112,47 +114,50 @@ impl RoundTrip {
 pub(crate) struct Session {
     pub(crate) client: Client,
     pub(crate) worker_id: String,
-    pub(crate) scene: Arc<Scene>,
-    /// Built once per session (a light hierarchy is not free).
-    pub(crate) lights: Arc<LightSamplers>,
-    pub(crate) settings: RenderSettings,
+    /// What each job's batches render with, by job id, and when it was last used.
+    pub(crate) jobs: HashMap<String, (Arc<JobContext>, Instant)>,
+    pub(crate) loader: Loader,
     pub(crate) pool: Arc<rayon::ThreadPool>,
     pub(crate) threads: usize,
     pub(crate) events: Events,
 }
 
-impl Session {
-    /// The work a leased batch asks for, if it fits the job's film and sample count.
-    fn check_batch(&self, b: &tessera_proto::Batch) -> Result<WorkItem, String> {
-        let impossible = || format!("the coordinator sent an impossible batch {b:?}");
-        let work = WorkItem::try_from(b).map_err(|_| impossible())?;
-        let t = work.tile;
-        let fits =
-            t.x.checked_add(t.width)
-                .is_some_and(|r| r <= self.scene.width)
-                && t.y
-                    .checked_add(t.height)
-                    .is_some_and(|r| r <= self.scene.height)
-                && work.samples.end <= self.settings.spp;
-        if fits { Ok(work) } else { Err(impossible()) }
-    }
+/// How long a job's context is kept unused (its scene with it) once another job loads.
+const KEEP_UNUSED_JOB: Duration = Duration::from_secs(60);
 
-    fn spawn(&self, work: WorkItem, tx: &mpsc::UnboundedSender<BatchResult>) {
-        let (scene, lights, settings, tx) = (
-            self.scene.clone(),
-            self.lights.clone(),
-            self.settings,
-            tx.clone(),
-        );
+/// The work a leased batch asks for, if it fits its job's film and sample count.
+fn check_batch(job: &JobContext, b: &tessera_proto::Batch) -> Result<WorkItem, String> {
+    let impossible = || format!("the coordinator sent an impossible batch {b:?}");
+    let work = WorkItem::try_from(b).map_err(|_| impossible())?;
+    let t = work.tile;
+    let fits =
+        t.x.checked_add(t.width)
+            .is_some_and(|r| r <= job.scene.width)
+            && t.y
+                .checked_add(t.height)
+                .is_some_and(|r| r <= job.scene.height)
+            && work.samples.end <= job.settings.spp;
+    if fits { Ok(work) } else { Err(impossible()) }
+}
+
+impl Session {
+    fn spawn(
+        &self,
+        job_id: &str,
+        job: &Arc<JobContext>,
+        work: WorkItem,
+        tx: &mpsc::UnboundedSender<BatchResult>,
+    ) {
+        let (job, job_id, tx) = (job.clone(), job_id.to_string(), tx.clone());
         self.pool.spawn(move || {
             let start = Instant::now();
             let samples = work.sample_count();
             let sums = catch_unwind(AssertUnwindSafe(|| {
                 let mut stats = PathStats::default();
                 let sums = render_tile(
-                    &scene,
-                    &lights,
-                    &settings,
+                    &job.scene,
+                    &job.lights,
+                    &job.settings,
                     &work.tile,
                     work.samples.clone(),
                     &mut stats,
@@ -166,12 +171,39 @@ impl Session {
                     .unwrap_or_else(|| "panic".into())
             });
             let _ = tx.send(BatchResult {
+                job_id,
                 work,
                 sums,
                 samples,
                 seconds: start.elapsed().as_secs_f64(),
             });
         });
+    }
+
+    /// Render `batch` if its job is loaded (returns its samples), else keep it for when it is.
+    fn start_batch(
+        &mut self,
+        batch: tessera_proto::Batch,
+        waiting: &mut HashMap<String, Vec<tessera_proto::Batch>>,
+        tx: &mpsc::UnboundedSender<BatchResult>,
+    ) -> Option<u64> {
+        let Some((job, used)) = self.jobs.get_mut(&batch.job_id) else {
+            waiting.entry(batch.job_id.clone()).or_default().push(batch);
+            return None;
+        };
+        *used = Instant::now();
+        let job = job.clone();
+        match check_batch(&job, &batch) {
+            Ok(work) => {
+                let samples = work.sample_count();
+                self.spawn(&batch.job_id, &job, work, tx);
+                Some(samples)
+            }
+            Err(e) => {
+                (self.events)(Event::BadBatch { message: e });
+                None
+            }
+        }
     }
 
     async fn leave(&mut self, reason: &str) {
@@ -213,6 +245,12 @@ impl Session {
             Duration,
             Result<tessera_proto::LeaseReply, tonic::Status>,
         )> = tokio::task::JoinSet::new();
+        // Jobs whose scene is on its way, and the batches leased for them meanwhile (counted in
+        // hand: their leases are ours, kept alive by the heartbeats).
+        let mut loading: tokio::task::JoinSet<(String, Result<Arc<JobContext>, String>)> =
+            tokio::task::JoinSet::new();
+        let mut waiting: HashMap<String, Vec<tessera_proto::Batch>> = HashMap::new();
+        let mut beat_at = (Instant::now(), totals.render_seconds);
         loop {
             // Keep work in hand beyond what is rendering: enough to cover the round trip.
             let want_more = if throughput.rate() > 0.0 {
@@ -287,6 +325,7 @@ impl Session {
                         pending_since = Instant::now();
                     }
                     pending.push(BatchSums {
+                        job_id: result.job_id,
                         tile: result.work.id.tile,
                         pass: result.work.id.pass,
                         sums,
@@ -308,7 +347,12 @@ impl Session {
                 _ = heartbeat.tick() => {
                     if beats.is_empty() {
                         let mut client = self.client.clone();
-                        let request = HeartbeatRequest { worker_id: self.worker_id.clone() };
+                        // The render threads' share of time spent rendering since the last beat.
+                        let (at, rendered) = beat_at;
+                        let wall = at.elapsed().as_secs_f64() * self.threads as f64;
+                        let busy = if wall > 0.0 { (totals.render_seconds - rendered) / wall } else { 0.0 };
+                        beat_at = (Instant::now(), totals.render_seconds);
+                        let request = HeartbeatRequest { worker_id: self.worker_id.clone(), busy };
                         beats.spawn(async move {
                             let (took, reply) = timed(client.heartbeat(request)).await;
                             (took, reply.map(|r| r.get_ref().job_done))
@@ -332,18 +376,60 @@ impl Session {
                             + Duration::from_millis(reply.retry_after_ms.max(10) as u64);
                     }
                     // Interrupted meanwhile: these are not rendered (leaving gives them back).
-                    let batches = if finishing { &[][..] } else { &reply.batches[..] };
+                    let batches = if finishing { Vec::new() } else { reply.batches };
                     for b in batches {
-                        let work = match self.check_batch(b) {
-                            Ok(w) => w,
-                            Err(e) => {
-                                (self.events)(Event::BadBatch { message: e });
-                                continue;
+                        let job_id = b.job_id.clone();
+                        let fresh = !self.jobs.contains_key(&job_id) && !waiting.contains_key(&job_id);
+                        let samples = b.sample_end.saturating_sub(b.sample_begin) as u64
+                            * b.width as u64 * b.height as u64;
+                        if let Some(s) = self.start_batch(b, &mut waiting, &tx) {
+                            in_flight += 1;
+                            in_flight_samples += s;
+                        } else if waiting.contains_key(&job_id) {
+                            in_flight += 1;
+                            in_flight_samples += samples;
+                            if fresh {
+                                let loader = self.loader.clone();
+                                let (client, worker) = (self.client.clone(), self.worker_id.clone());
+                                loading.spawn(async move {
+                                    let loaded = loader.load(client, worker, job_id.clone()).await;
+                                    (job_id, loaded)
+                                });
                             }
-                        };
-                        in_flight += 1;
-                        in_flight_samples += work.sample_count();
-                        self.spawn(work, &tx);
+                        }
+                    }
+                }
+                Some(loaded) = loading.join_next(), if !loading.is_empty() => {
+                    let (job_id, loaded) = match loaded {
+                        Ok(x) => x,
+                        Err(e) => return SessionEnd::Lost(format!("a scene task failed: {e}")),
+                    };
+                    let held = waiting.remove(&job_id).unwrap_or_default();
+                    for b in &held {
+                        in_flight -= 1;
+                        in_flight_samples -= b.sample_end.saturating_sub(b.sample_begin) as u64
+                            * b.width as u64 * b.height as u64;
+                    }
+                    match loaded {
+                        Ok(job) => {
+                            // Jobs unused for a while go (and their scenes with them, once no
+                            // job holds them).
+                            self.jobs.retain(|_, (_, used)| used.elapsed() < KEEP_UNUSED_JOB);
+                            self.jobs.insert(job_id, (job, Instant::now()));
+                            for b in held {
+                                if let Some(s) = self.start_batch(b, &mut waiting, &tx) {
+                                    in_flight += 1;
+                                    in_flight_samples += s;
+                                }
+                            }
+                        }
+                        Err(e) => {
+                            // Its batches cannot be rendered here: leaving gives them back, and
+                            // the worker joins again after a pause.
+                            (self.events)(Event::SceneFailed { error: e.clone() });
+                            self.leave("cannot load a job's scene").await;
+                            return SessionEnd::Lost(e);
+                        }
                     }
                 }
                 Some(beat) = beats.join_next(), if !beats.is_empty() => {

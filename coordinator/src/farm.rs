@@ -1,0 +1,792 @@
+//! The farm: the workers a coordinator knows and the jobs it serves, and which job a worker's
+//! next lease comes from. No networking here; time is passed in, so every rule is testable.
+//!
+//! Rules:
+//! - A worker joins the farm once. It is admitted to a job's [`JobState`] when it is first
+//!   leased batches of it; its heartbeats extend its leases in every job it holds some of, and
+//!   a worker silent for [`crate::job::WORKER_TIMEOUT`] is lost from all of them at once.
+//! - A lease comes from one job: the runnable job of highest priority; among equal
+//!   priorities, the one with the fewest batches out (an equal share of the work in flight),
+//!   then the one submitted first. Fresh work of any job comes before backup duplicates of
+//!   another's last batches.
+//! - A paused job leases nothing but merges what its workers deliver; results for a cancelled
+//!   or finished job are dropped.
+//! - A one-job farm (`tessera coordinator SCENE`, `tessera render`) tells its workers to stop
+//!   once its job is complete; a long-lived one never does.
+
+use std::cmp::Reverse;
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tessera_job::{BatchId, JobSpec, PathStats};
+
+use crate::bundles::BundleServer;
+use crate::events::Event;
+use crate::job::{JobCounters, JobState, MAX_WORKERS, RequestError, SubmitOutcome, WorkerStatus};
+use crate::journal::JournalWriter;
+
+/// How far back a job's rate of merged samples looks.
+const RATE_WINDOW: Duration = Duration::from_secs(20);
+
+/// Where a job is in its life. Persisted in the queue file by these names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Phase {
+    /// Runnable: leased out whenever it comes first.
+    Active,
+    /// Leases nothing until resumed.
+    Paused,
+    /// Stopped for good by the operator; its image holds what was merged.
+    Cancelled,
+    /// Every sample merged; its image is final.
+    Done,
+}
+
+/// What the queue keeps of a job (the queue file holds one a job; the rest of a job is in its
+/// folder).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct JobRecord {
+    /// The job's identity (hex).
+    pub id: String,
+    pub name: String,
+    pub priority: i32,
+    pub phase: Phase,
+    /// Submission order.
+    pub seq: u64,
+    pub submitted_unix: u64,
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    /// Samples merged, as of its retirement (a live job's come from its state).
+    pub samples_done: u64,
+    pub samples_total: u64,
+}
+
+/// A job that can still take samples: its state, what workers fetch, where merges go.
+pub struct LiveJob {
+    pub spec: JobSpec,
+    pub state: JobState,
+    /// What a worker is told about the job.
+    pub wire: tessera_proto::Job,
+    pub bundle: Arc<BundleServer>,
+    pub journal: Option<JournalWriter>,
+    /// (time, samples merged), oldest first, over [`RATE_WINDOW`]: the rate counts only the
+    /// samples merged since this process opened the job.
+    rate: VecDeque<(Instant, u64)>,
+    /// Per tile, how many merges it has had (the dashboard sends the tiles that changed).
+    pub tile_versions: Vec<u64>,
+}
+
+impl LiveJob {
+    pub fn new(
+        spec: JobSpec,
+        state: JobState,
+        wire: tessera_proto::Job,
+        bundle: Arc<BundleServer>,
+        journal: Option<JournalWriter>,
+    ) -> LiveJob {
+        let tiles = state.plan().tiles.len();
+        LiveJob {
+            spec,
+            state,
+            wire,
+            bundle,
+            journal,
+            rate: VecDeque::new(),
+            tile_versions: vec![0; tiles],
+        }
+    }
+
+    /// Samples merged a second over the last [`RATE_WINDOW`] (0 until two points apart).
+    pub fn samples_per_second(&self) -> f64 {
+        match (self.rate.front(), self.rate.back()) {
+            (Some((t0, s0)), Some((t1, s1))) if t1 > t0 => {
+                (s1 - s0) as f64 / t1.duration_since(*t0).as_secs_f64()
+            }
+            _ => 0.0,
+        }
+    }
+}
+
+/// One job of the farm.
+pub struct FarmJob {
+    pub record: JobRecord,
+    /// `None` once the job is done or cancelled.
+    pub live: Option<LiveJob>,
+}
+
+impl FarmJob {
+    pub fn samples_done(&self) -> u64 {
+        self.live.as_ref().map_or(self.record.samples_done, |l| {
+            l.state.counters().samples_merged
+        })
+    }
+
+    /// Runnable now: active, live, and not complete.
+    fn runnable(&self) -> bool {
+        self.record.phase == Phase::Active
+            && self.live.as_ref().is_some_and(|l| !l.state.is_complete())
+    }
+
+    /// What a person reads in a job list: queued, running, paused, cancelled or done.
+    pub fn state_name(&self) -> &'static str {
+        match self.record.phase {
+            Phase::Active if self.live.as_ref().is_some_and(|l| l.state.holders() > 0) => "running",
+            Phase::Active => "queued",
+            Phase::Paused => "paused",
+            Phase::Cancelled => "cancelled",
+            Phase::Done => "done",
+        }
+    }
+
+    /// Seconds to completion at the current rate; `None` when unknown.
+    pub fn eta_seconds(&self) -> Option<f64> {
+        let live = self.live.as_ref()?;
+        let rate = live.samples_per_second();
+        let left = live.state.total_samples() - live.state.counters().samples_merged;
+        (rate > 0.0).then(|| left as f64 / rate)
+    }
+}
+
+#[derive(Debug)]
+struct FarmWorker {
+    name: String,
+    address: String,
+    threads: u32,
+    last_seen: Instant,
+    samples_per_second: f64,
+    busy: f64,
+    told_done: bool,
+}
+
+/// A lease the farm handed out: batches of one job.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FarmLease {
+    /// The job the batches belong to (empty with no batches).
+    pub job_id: String,
+    pub batches: Vec<BatchId>,
+    /// No more work will come (a one-job farm whose job is complete).
+    pub done: bool,
+}
+
+pub struct Farm {
+    /// A one-job farm: tells workers to stop when its job is complete.
+    single: bool,
+    workers: HashMap<String, FarmWorker>,
+    next_worker: u64,
+    jobs: Vec<FarmJob>,
+    events: Vec<Event>,
+    /// The counters of jobs no longer live (so that the farm's totals never go back).
+    retired: JobCounters,
+}
+
+impl Farm {
+    pub fn new(single: bool) -> Farm {
+        Farm {
+            single,
+            workers: HashMap::new(),
+            next_worker: 1,
+            jobs: Vec::new(),
+            events: Vec::new(),
+            retired: JobCounters::default(),
+        }
+    }
+
+    /// Job `i` is done or cancelled: it leaves the farm's live jobs (its counters stay in the
+    /// farm's totals). Returns what it was.
+    pub fn retire(&mut self, i: usize) -> Option<LiveJob> {
+        let job = &mut self.jobs[i];
+        let live = job.live.take()?;
+        job.record.samples_done = live.state.counters().samples_merged;
+        let c = live.state.counters();
+        let r = &mut self.retired;
+        r.merged += c.merged;
+        r.duplicates_dropped += c.duplicates_dropped;
+        r.rejected += c.rejected;
+        r.leases_expired += c.leases_expired;
+        r.backups_issued += c.backups_issued;
+        r.samples_merged += c.samples_merged;
+        Some(live)
+    }
+
+    /// The counters of every job this farm has served, live or not.
+    pub fn counters(&self) -> JobCounters {
+        let mut total = self.retired;
+        for live in self.jobs.iter().filter_map(|j| j.live.as_ref()) {
+            let c = live.state.counters();
+            total.merged += c.merged;
+            total.duplicates_dropped += c.duplicates_dropped;
+            total.rejected += c.rejected;
+            total.leases_expired += c.leases_expired;
+            total.backups_issued += c.backups_issued;
+            total.samples_merged += c.samples_merged;
+        }
+        total
+    }
+
+    /// A one-job farm (it stops when its job is complete).
+    pub fn is_single(&self) -> bool {
+        self.single
+    }
+
+    pub fn add(&mut self, job: FarmJob) {
+        self.jobs.push(job);
+    }
+
+    pub fn jobs(&self) -> &[FarmJob] {
+        &self.jobs
+    }
+
+    pub fn jobs_mut(&mut self) -> &mut [FarmJob] {
+        &mut self.jobs
+    }
+
+    /// The job with this id, or the one job whose id starts with it.
+    pub fn find(&self, id: &str) -> Result<usize, String> {
+        if let Some(i) = self.jobs.iter().position(|j| j.record.id == id) {
+            return Ok(i);
+        }
+        let matches: Vec<usize> = (0..self.jobs.len())
+            .filter(|i| !id.is_empty() && self.jobs[*i].record.id.starts_with(id))
+            .collect();
+        match matches[..] {
+            [i] => Ok(i),
+            [] => Err(format!(
+                "no job {id:?} in the queue (tessera jobs lists them)"
+            )),
+            _ => Err(format!(
+                "{id:?} names {} jobs: give more of the id",
+                matches.len()
+            )),
+        }
+    }
+
+    pub fn job(&self, i: usize) -> &FarmJob {
+        &self.jobs[i]
+    }
+
+    pub fn job_mut(&mut self, i: usize) -> &mut FarmJob {
+        &mut self.jobs[i]
+    }
+
+    /// The live job with this exact id.
+    pub fn live(&self, id: &str) -> Option<&LiveJob> {
+        self.jobs
+            .iter()
+            .find(|j| j.record.id == id)
+            .and_then(|j| j.live.as_ref())
+    }
+
+    pub fn take_events(&mut self) -> Vec<Event> {
+        let mut out = std::mem::take(&mut self.events);
+        for live in self.jobs.iter_mut().filter_map(|j| j.live.as_mut()) {
+            // Workers come and go once for the farm, not once per job.
+            out.extend(live.state.take_events().into_iter().filter(|e| {
+                !matches!(
+                    e,
+                    Event::WorkerJoined { .. }
+                        | Event::WorkerLeft { .. }
+                        | Event::WorkerLost { .. }
+                )
+            }));
+        }
+        out
+    }
+
+    /// No more work will come: a one-job farm whose job is complete.
+    pub fn done(&self) -> bool {
+        self.single
+            && self
+                .jobs
+                .iter()
+                .all(|j| j.live.as_ref().is_none_or(|l| l.state.is_complete()))
+    }
+
+    /// Whether every worker still known has been told that no more work will come.
+    pub fn all_told_done(&self) -> bool {
+        self.workers.values().all(|w| w.told_done)
+    }
+
+    pub fn worker_count(&self) -> usize {
+        self.workers.len()
+    }
+
+    /// `name`, or `name-2`, `name-3`, … if a connected worker goes by it already.
+    fn unique_name(&self, name: String) -> String {
+        let taken = |n: &str| self.workers.values().any(|w| w.name == n);
+        if !taken(&name) {
+            return name;
+        }
+        (2..)
+            .map(|k| format!("{name}-{k}"))
+            .find(|n| !taken(n))
+            .expect("an unused suffix")
+    }
+
+    /// A new worker joins; returns its id, or refuses it when [`MAX_WORKERS`] are joined.
+    pub fn join(
+        &mut self,
+        name: &str,
+        address: &str,
+        threads: u32,
+        now: Instant,
+    ) -> Result<String, RequestError> {
+        if self.workers.len() >= MAX_WORKERS {
+            return Err(RequestError::TooManyWorkers(self.workers.len()));
+        }
+        let name = self.unique_name(name.chars().take(128).collect());
+        // `#N`: not a name a host or a person gives, so ids and names never read alike.
+        let id = format!("#{}", self.next_worker);
+        self.next_worker += 1;
+        self.events.push(Event::WorkerJoined {
+            worker: id.clone(),
+            name: name.clone(),
+            address: address.to_string(),
+            threads: threads.max(1),
+        });
+        self.workers.insert(
+            id.clone(),
+            FarmWorker {
+                name,
+                address: address.to_string(),
+                threads: threads.max(1),
+                last_seen: now,
+                samples_per_second: 0.0,
+                busy: 0.0,
+                told_done: false,
+            },
+        );
+        Ok(id)
+    }
+
+    fn touch(&mut self, worker: &str, now: Instant) -> Result<&mut FarmWorker, RequestError> {
+        let w = self
+            .workers
+            .get_mut(worker)
+            .ok_or_else(|| RequestError::UnknownWorker(worker.to_string()))?;
+        w.last_seen = now;
+        Ok(w)
+    }
+
+    /// The worker is alive (`busy`: its render threads' share of time spent rendering):
+    /// extends its leases in every job. Returns whether no more work will come.
+    pub fn heartbeat(
+        &mut self,
+        worker: &str,
+        busy: f64,
+        now: Instant,
+    ) -> Result<bool, RequestError> {
+        let done = self.done();
+        let w = self.touch(worker, now)?;
+        if busy.is_finite() {
+            w.busy = busy.clamp(0.0, 1.0);
+        }
+        w.told_done |= done;
+        for live in self.jobs.iter_mut().filter_map(|j| j.live.as_mut()) {
+            if live.state.has_worker(worker) {
+                let _ = live.state.heartbeat(worker, now);
+            }
+        }
+        Ok(done)
+    }
+
+    /// Any call about a job's bundle: counts as a heartbeat; the bundle if a live job has it.
+    pub fn bundle(
+        &mut self,
+        worker: &str,
+        hash: &[u8],
+        now: Instant,
+    ) -> Result<Option<Arc<BundleServer>>, RequestError> {
+        self.heartbeat(worker, f64::NAN, now)?;
+        Ok(self
+            .jobs
+            .iter()
+            .filter_map(|j| j.live.as_ref())
+            .find(|l| l.spec.bundle_hash.as_slice() == hash)
+            .map(|l| l.bundle.clone()))
+    }
+
+    /// What a worker is told about a live job.
+    pub fn describe(
+        &mut self,
+        worker: &str,
+        job_id: &str,
+        now: Instant,
+    ) -> Result<Option<tessera_proto::Job>, RequestError> {
+        self.touch(worker, now)?;
+        Ok(self.live(job_id).map(|l| l.wire.clone()))
+    }
+
+    /// The first job of the moment, for a worker that just joined (`--prefetch`).
+    pub fn first_job(&self) -> Option<tessera_proto::Job> {
+        self.order()
+            .first()
+            .and_then(|i| self.jobs[*i].live.as_ref())
+            .map(|l| l.wire.clone())
+    }
+
+    /// Runnable jobs in the order they are leased from.
+    fn order(&self) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..self.jobs.len())
+            .filter(|i| self.jobs[*i].runnable())
+            .collect();
+        order.sort_by_key(|i| {
+            let j = &self.jobs[*i];
+            let out = j.live.as_ref().map_or(0, |l| l.state.outstanding_count());
+            (Reverse(j.record.priority), out, j.record.seq)
+        });
+        order
+    }
+
+    /// Hand `worker` its next batches (see the module's rules).
+    pub fn lease(
+        &mut self,
+        worker: &str,
+        samples_per_second: f64,
+        in_hand: u32,
+        now: Instant,
+    ) -> Result<FarmLease, RequestError> {
+        let done = self.done();
+        let w = self.touch(worker, now)?;
+        if done {
+            w.told_done = true;
+            return Ok(FarmLease {
+                job_id: String::new(),
+                batches: Vec::new(),
+                done: true,
+            });
+        }
+        if samples_per_second.is_finite() && samples_per_second > 0.0 {
+            w.samples_per_second = samples_per_second;
+        }
+        let (name, address, threads) = (w.name.clone(), w.address.clone(), w.threads);
+        let order = self.order();
+        for backups in [false, true] {
+            for &i in &order {
+                let job = &mut self.jobs[i];
+                let live = job.live.as_mut().expect("runnable jobs are live");
+                live.state.admit(worker, &name, &address, threads, now);
+                let out =
+                    live.state
+                        .lease_with(worker, samples_per_second, in_hand, now, backups)?;
+                if !out.batches.is_empty() {
+                    return Ok(FarmLease {
+                        job_id: job.record.id.clone(),
+                        batches: out.batches,
+                        done: false,
+                    });
+                }
+                live.state.forget_if_idle(worker);
+            }
+        }
+        Ok(FarmLease {
+            job_id: String::new(),
+            batches: Vec::new(),
+            done: false,
+        })
+    }
+
+    /// Merge a batch's sums into its job. Results for a job that is done or cancelled are
+    /// dropped (a duplicate); for a job the farm never had, refused.
+    pub fn submit(
+        &mut self,
+        worker: &str,
+        job_id: &str,
+        batch: BatchId,
+        sums: &[u8],
+        stats: PathStats,
+        now: Instant,
+    ) -> Result<SubmitOutcome, RequestError> {
+        self.touch(worker, now)?;
+        let Some(index) = self.jobs.iter().position(|j| j.record.id == job_id) else {
+            return Err(RequestError::NoSuchJob(job_id.chars().take(80).collect()));
+        };
+        let job = &mut self.jobs[index];
+        let Some(live) = job
+            .live
+            .as_mut()
+            .filter(|_| job.record.phase != Phase::Cancelled)
+        else {
+            return Ok(SubmitOutcome::Duplicate);
+        };
+        if !live.state.has_worker(worker) {
+            return Err(RequestError::NotLeased(batch));
+        }
+        let outcome = live.state.submit(worker, batch, sums, stats, now)?;
+        if outcome == SubmitOutcome::Merged {
+            live.tile_versions[batch.tile as usize] += 1;
+        }
+        if self.done()
+            && let Some(w) = self.workers.get_mut(worker)
+        {
+            w.told_done = true;
+        }
+        Ok(outcome)
+    }
+
+    /// The worker leaves: its leases in every job go back to their queues.
+    pub fn leave(&mut self, worker: &str, reason: &str) -> Result<(), RequestError> {
+        let w = self
+            .workers
+            .remove(worker)
+            .ok_or_else(|| RequestError::UnknownWorker(worker.to_string()))?;
+        let mut requeued = 0;
+        for live in self.jobs.iter_mut().filter_map(|j| j.live.as_mut()) {
+            if live.state.has_worker(worker) {
+                requeued += live.state.leave_counting(worker)?;
+            }
+        }
+        self.events.push(Event::WorkerLeft {
+            worker: worker.to_string(),
+            name: w.name,
+            reason: reason.chars().take(256).collect(),
+            requeued,
+        });
+        Ok(())
+    }
+
+    /// Expire workers silent for longer than [`crate::job::WORKER_TIMEOUT`] (from every job),
+    /// and note each live job's merged samples for its rate.
+    pub fn tick(&mut self, now: Instant) {
+        let lost: HashSet<String> = self
+            .workers
+            .iter()
+            .filter(|(_, w)| now.duration_since(w.last_seen) > crate::job::WORKER_TIMEOUT)
+            .map(|(id, _)| id.clone())
+            .collect();
+        let mut expired: HashMap<String, (usize, usize)> = HashMap::new();
+        for live in self.jobs.iter_mut().filter_map(|j| j.live.as_mut()) {
+            for id in &lost {
+                if live.state.has_worker(id) {
+                    let held = live.state.held_by(id);
+                    let back = live.state.expire_worker(id);
+                    let e = expired.entry(id.clone()).or_default();
+                    e.0 += held;
+                    e.1 += back;
+                }
+            }
+            let samples = live.state.counters().samples_merged;
+            live.rate.push_back((now, samples));
+            while live
+                .rate
+                .front()
+                .is_some_and(|(t, _)| now.duration_since(*t) > RATE_WINDOW)
+            {
+                live.rate.pop_front();
+            }
+        }
+        for id in lost {
+            let w = self.workers.remove(&id).expect("listed above");
+            if w.told_done {
+                continue;
+            }
+            let (leases_expired, requeued) = expired.get(&id).copied().unwrap_or_default();
+            self.events.push(Event::WorkerLost {
+                worker: id,
+                name: w.name,
+                address: w.address,
+                silent_secs: now.duration_since(w.last_seen).as_secs_f64(),
+                leases_expired,
+                requeued,
+            });
+        }
+    }
+
+    /// Every worker connected, in the order they joined, with the batches each holds in all
+    /// jobs.
+    pub fn workers(&self, now: Instant) -> Vec<WorkerStatus> {
+        let mut out: Vec<WorkerStatus> = self
+            .workers
+            .iter()
+            .map(|(id, w)| WorkerStatus {
+                id: id.clone(),
+                name: w.name.clone(),
+                address: w.address.clone(),
+                threads: w.threads,
+                samples_per_second: w.samples_per_second,
+                busy: w.busy,
+                batches_held: self
+                    .jobs
+                    .iter()
+                    .filter_map(|j| j.live.as_ref())
+                    .map(|l| l.state.held_by(id))
+                    .sum(),
+                silent_secs: now.saturating_duration_since(w.last_seen).as_secs_f64(),
+            })
+            .collect();
+        out.sort_by_key(|w| (w.id.len(), w.id.clone()));
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashSet as Set;
+    use tessera_job::sums::encode_sums;
+    use tessera_job::{Film, PixelSum, Plan, RenderSettings};
+
+    /// A live job of 2 tiles × 2 passes, with a fake bundle.
+    fn job(id: &str, priority: i32, seq: u64) -> FarmJob {
+        let plan = Plan::new(8, 4, 4, 4, 2);
+        let state = JobState::new(plan, Film::new(8, 4, 4), &Set::new());
+        let bundle = Arc::new(tessera_job::Bundle {
+            name: id.into(),
+            scene_file: "scene.toml".into(),
+            files: [("scene.toml".to_string(), id.as_bytes().to_vec())].into(),
+        });
+        let spec = JobSpec {
+            bundle_hash: bundle.content_hash(),
+            width: 8,
+            height: 4,
+            settings: RenderSettings::default(),
+            tile_size: 4,
+            batch_spp: 2,
+        };
+        FarmJob {
+            record: JobRecord {
+                id: id.into(),
+                name: id.into(),
+                priority,
+                phase: Phase::Active,
+                seq,
+                submitted_unix: 0,
+                width: 8,
+                height: 4,
+                spp: 4,
+                samples_done: 0,
+                samples_total: 128,
+            },
+            live: Some(LiveJob::new(
+                spec,
+                state,
+                tessera_proto::Job::default(),
+                Arc::new(BundleServer::new(bundle, 1 << 20)),
+                None,
+            )),
+        }
+    }
+
+    fn sums(farm: &Farm, id: &str, b: BatchId) -> Vec<u8> {
+        let plan = farm.live(id).unwrap().state.plan();
+        let mut p = PixelSum::default();
+        for _ in plan.samples(b.pass) {
+            p.add_sample(glam::Vec3A::ONE);
+        }
+        encode_sums(&vec![p; plan.tiles[b.tile as usize].pixel_count()])
+    }
+
+    #[test]
+    fn the_higher_priority_job_is_leased_first_and_equal_ones_share() {
+        let t = Instant::now();
+        let mut farm = Farm::new(false);
+        farm.add(job("low", 0, 1));
+        farm.add(job("high", 5, 2));
+        farm.add(job("low2", 0, 3));
+        let w = farm.join("a", "127.0.0.1:1", 1, t).unwrap();
+        // The high-priority job's 4 batches go first, two a lease.
+        for _ in 0..2 {
+            assert_eq!(farm.lease(&w, 0.0, 0, t).unwrap().job_id, "high");
+        }
+        // Its batches all out, fresh work of the others comes before a backup of it; the
+        // equal-priority jobs alternate by the batches each has out.
+        assert_eq!(farm.lease(&w, 0.0, 0, t).unwrap().job_id, "low");
+        assert_eq!(farm.lease(&w, 0.0, 0, t).unwrap().job_id, "low2");
+        // Paused: passed over.
+        let low = farm.find("low").unwrap();
+        farm.job_mut(low).record.phase = Phase::Paused;
+        assert_eq!(farm.lease(&w, 0.0, 0, t).unwrap().job_id, "low2");
+        assert!(!farm.lease(&w, 0.0, 0, t).unwrap().done);
+    }
+
+    #[test]
+    fn results_route_to_their_job_and_a_cancelled_job_drops_them() {
+        let t = Instant::now();
+        let mut farm = Farm::new(false);
+        farm.add(job("a", 0, 1));
+        farm.add(job("b", 0, 2));
+        let w = farm.join("w", "127.0.0.1:1", 1, t).unwrap();
+        let la = farm.lease(&w, 0.0, 0, t).unwrap();
+        let lb = farm.lease(&w, 0.0, 0, t).unwrap();
+        assert_eq!((la.job_id.as_str(), lb.job_id.as_str()), ("a", "b"));
+        let bytes = sums(&farm, "a", la.batches[0]);
+        assert_eq!(
+            farm.submit(&w, "a", la.batches[0], &bytes, PathStats::default(), t),
+            Ok(SubmitOutcome::Merged)
+        );
+        // b never leased a's batch to anyone else; a's batch is not b's to merge twice.
+        assert_eq!(farm.live("b").unwrap().state.counters().merged, 0);
+        assert!(matches!(
+            farm.submit(&w, "nope", la.batches[0], &bytes, PathStats::default(), t),
+            Err(RequestError::NoSuchJob(_))
+        ));
+        let b = farm.find("b").unwrap();
+        farm.job_mut(b).record.phase = Phase::Cancelled;
+        farm.job_mut(b).live = None;
+        assert_eq!(
+            farm.submit(&w, "b", lb.batches[0], &bytes, PathStats::default(), t),
+            Ok(SubmitOutcome::Duplicate)
+        );
+        assert_eq!(farm.find("a"), Ok(0));
+        assert!(farm.find("").is_err());
+    }
+
+    #[test]
+    fn a_silent_worker_is_lost_from_every_job_once() {
+        let t = Instant::now();
+        let mut farm = Farm::new(false);
+        farm.add(job("a", 0, 1));
+        farm.add(job("b", 0, 2));
+        let w = farm.join("w", "127.0.0.1:1", 1, t).unwrap();
+        farm.lease(&w, 0.0, 0, t).unwrap();
+        farm.lease(&w, 0.0, 0, t).unwrap();
+        farm.take_events();
+        // Heartbeats keep it in both.
+        let later = t + crate::job::WORKER_TIMEOUT;
+        farm.heartbeat(&w, 0.5, later).unwrap();
+        farm.tick(later + Duration::from_secs(1));
+        assert_eq!(farm.worker_count(), 1);
+        assert_eq!(farm.workers(later)[0].batches_held, 4);
+        farm.tick(later + crate::job::WORKER_TIMEOUT + Duration::from_secs(1));
+        let events = farm.take_events();
+        let lost: Vec<_> = events
+            .iter()
+            .filter(|e| matches!(e, Event::WorkerLost { .. }))
+            .collect();
+        assert_eq!(lost.len(), 1, "{events:?}");
+        assert!(matches!(
+            lost[0],
+            Event::WorkerLost {
+                leases_expired: 4,
+                requeued: 4,
+                ..
+            }
+        ));
+        let other = farm.join("v", "127.0.0.1:2", 1, later).unwrap();
+        assert_eq!(farm.lease(&other, 0.0, 0, later).unwrap().batches.len(), 2);
+    }
+
+    #[test]
+    fn a_one_job_farm_says_done_and_a_long_lived_one_never() {
+        let t = Instant::now();
+        for single in [true, false] {
+            let mut farm = Farm::new(single);
+            farm.add(job("a", 0, 1));
+            let w = farm.join("w", "127.0.0.1:1", 1, t).unwrap();
+            while let Ok(l) = farm.lease(&w, 0.0, 0, t) {
+                if l.batches.is_empty() {
+                    break;
+                }
+                for b in l.batches {
+                    let bytes = sums(&farm, "a", b);
+                    farm.submit(&w, "a", b, &bytes, PathStats::default(), t)
+                        .unwrap();
+                }
+            }
+            assert!(farm.live("a").unwrap().state.is_complete());
+            assert_eq!(farm.lease(&w, 0.0, 0, t).unwrap().done, single);
+            assert_eq!(farm.heartbeat(&w, 0.0, t).unwrap(), single);
+        }
+    }
+}

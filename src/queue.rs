@@ -1,0 +1,423 @@
+//! The operator's commands for a long-lived coordinator: `tessera submit`, `jobs`, `cancel`,
+//! `pause`, `resume`, `priority` and `fetch`. Each is one or a few calls of the queue service.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::Args;
+use tessera_job::exr;
+use tessera_proto::auth::TokenInterceptor;
+use tessera_proto::queue_client::QueueClient;
+use tessera_proto::{
+    BundleChunk, ControlJobRequest, FetchImageRequest, JobAction, JobInfo, ListJobsReply,
+    ListJobsRequest, MissingChunksRequest, SubmitJobRequest,
+};
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::Channel;
+
+use crate::args::SettingsArgs;
+use crate::farm::{PlanArgs, runtime};
+
+/// Where the coordinator is and how to talk to it.
+#[derive(Args, Clone, Debug)]
+pub struct ConnectArgs {
+    /// The coordinator's URL.
+    #[arg(
+        long,
+        env = "TESSERA_COORDINATOR",
+        default_value = "http://127.0.0.1:7878"
+    )]
+    coordinator: String,
+    /// The coordinator's shared token.
+    #[arg(long, env = "TESSERA_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// PEM certificate of the authority that signed the coordinator's TLS certificate (use an
+    /// https:// URL).
+    #[arg(long)]
+    ca: Option<PathBuf>,
+}
+
+type Client = QueueClient<InterceptedService<Channel, TokenInterceptor>>;
+
+impl ConnectArgs {
+    async fn client(&self) -> Result<Client> {
+        let ca = match &self.ca {
+            Some(p) => {
+                Some(std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?)
+            }
+            None => None,
+        };
+        let channel = tessera_worker::connect_channel(&self.coordinator, ca.as_deref())
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        let token = TokenInterceptor::new(self.token.as_deref().filter(|t| !t.is_empty()))
+            .map_err(|e| anyhow!("{e}"))?;
+        Ok(QueueClient::with_interceptor(channel, token)
+            .max_decoding_message_size(64 << 20)
+            .max_encoding_message_size(80 << 20))
+    }
+}
+
+/// A failed call in words: the coordinator's message, or what to do about a missing service.
+fn call_failed(what: &str, s: tonic::Status) -> anyhow::Error {
+    match s.code() {
+        tonic::Code::Unimplemented => anyhow!(
+            "{what}: this coordinator serves one job and has no queue; start a long-lived one with tessera coordinator --listen ADDR --state DIR"
+        ),
+        _ => anyhow!("{what}: {}", s.message()),
+    }
+}
+
+#[derive(Args)]
+pub struct SubmitArgs {
+    /// Scene file (TOML). Absent: the embedded Cornell box.
+    scene: Option<PathBuf>,
+    #[command(flatten)]
+    connect: ConnectArgs,
+    #[command(flatten)]
+    settings: SettingsArgs,
+    #[command(flatten)]
+    plan: PlanArgs,
+    /// Higher runs first; jobs of equal priority share the workers.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    priority: i32,
+    /// A name for the job list (the scene's name by default).
+    #[arg(long)]
+    name: Option<String>,
+    /// Wait for the job to finish, then write its image to -o.
+    #[arg(long, requires = "output")]
+    wait: bool,
+    /// With --wait: where the final EXR goes.
+    #[arg(short, long, requires = "wait")]
+    output: Option<PathBuf>,
+    /// Size of the chunks the bundle is uploaded in (bytes); chunks the coordinator holds
+    /// already are not uploaded again.
+    #[arg(long, default_value_t = tessera_job::bundle::DEFAULT_CHUNK_BYTES as u32,
+          value_parser = clap::value_parser!(u32).range(1..=(64 << 20)))]
+    chunk_bytes: u32,
+}
+
+pub fn submit(args: SubmitArgs) -> Result<()> {
+    let (bundle, scene) = crate::local::load_description(args.scene.as_deref())?;
+    let bundle = std::sync::Arc::new(bundle);
+    let settings = args.settings.apply(scene.settings);
+    if let Some(out) = &args.output {
+        check_output(out, false)?;
+    }
+    let manifest = bundle.manifest(args.chunk_bytes as usize);
+    let rt = runtime()?;
+    rt.block_on(async {
+        let mut client = args.connect.client().await?;
+        let distinct = manifest.distinct_chunks();
+        let missing = client
+            .missing_chunks(MissingChunksRequest {
+                chunks: distinct.iter().map(|d| d.0.to_vec()).collect(),
+            })
+            .await
+            .map_err(|s| call_failed("asking which chunks the coordinator lacks", s))?
+            .into_inner()
+            .chunks;
+        let missing: std::collections::HashSet<Vec<u8>> = missing.into_iter().collect();
+        // Streamed from the bundle, a chunk at a time: the upload holds no second copy.
+        let upload: Vec<(tessera_job::bundle::ChunkHash, usize, usize)> = distinct
+            .iter()
+            .filter(|(h, _, _)| missing.contains(h.as_slice()))
+            .copied()
+            .collect();
+        let uploaded = upload.len();
+        if !upload.is_empty() {
+            let (bundle, manifest) = (bundle.clone(), manifest.clone());
+            let chunks = upload.into_iter().map(move |(h, f, c)| {
+                let contents = bundle
+                    .file(&manifest.files[f].path)
+                    .expect("the manifest's file");
+                BundleChunk {
+                    hash: h.to_vec(),
+                    data: contents[manifest.chunk_range(f, c)].to_vec(),
+                }
+            });
+            client
+                .put_chunks(tokio_stream::iter(chunks))
+                .await
+                .map_err(|s| call_failed("uploading the scene", s))?;
+        }
+        let reply = client
+            .submit_job(SubmitJobRequest {
+                manifest: Some((&manifest).into()),
+                settings: Some((&settings).into()),
+                tile_size: args.plan.tile,
+                batch_spp: args.plan.batch_spp,
+                priority: args.priority,
+                name: args.name.clone().unwrap_or_default(),
+            })
+            .await
+            .map_err(|s| call_failed("submitting the job", s))?
+            .into_inner();
+        let job = reply
+            .job
+            .ok_or_else(|| anyhow!("the coordinator returned no job"))?;
+        let what = if reply.existing {
+            format!("was in the queue already ({})", job.state)
+        } else {
+            format!("queued at priority {}", job.priority)
+        };
+        crate::log::emit!(false, "job.submitted", {
+            job_id = %job.job_id,
+            existing = reply.existing,
+            uploaded_chunks = uploaded as u64,
+        }, "job {} ({}, {}x{}, {} spp) {what}; uploaded {uploaded} of {} chunks",
+            short(&job.job_id), job.name, job.width, job.height, job.spp, distinct.len());
+        println!("{}", job.job_id);
+        if let (true, Some(out)) = (args.wait, &args.output) {
+            let done = wait_for(&mut client, &job.job_id).await?;
+            if done.state != "done" {
+                bail!(
+                    "job {} was {} before it finished",
+                    short(&job.job_id),
+                    done.state
+                );
+            }
+            fetch_to(&mut client, &job.job_id, out).await?;
+        }
+        Ok(())
+    })
+}
+
+/// Poll the job list until the job is done or cancelled.
+async fn wait_for(client: &mut Client, id: &str) -> Result<JobInfo> {
+    loop {
+        let list = list(client).await?;
+        let job = list
+            .jobs
+            .into_iter()
+            .find(|j| j.job_id == id)
+            .ok_or_else(|| anyhow!("job {} is no longer in the queue", short(id)))?;
+        if job.state == "done" || job.state == "cancelled" {
+            return Ok(job);
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+}
+
+async fn list(client: &mut Client) -> Result<ListJobsReply> {
+    Ok(client
+        .list_jobs(ListJobsRequest {})
+        .await
+        .map_err(|s| call_failed("listing the jobs", s))?
+        .into_inner())
+}
+
+/// An output the fetch may write: a new file, or an image tessera wrote (`--overwrite`: any).
+fn check_output(out: &std::path::Path, overwrite: bool) -> Result<()> {
+    if out
+        .extension()
+        .is_none_or(|e| !e.eq_ignore_ascii_case("exr"))
+    {
+        bail!("-o {}: name the image NAME.exr", out.display());
+    }
+    if out.is_dir() {
+        bail!("-o {} is a folder: name a file in it", out.display());
+    }
+    if out.exists() && !overwrite && !matches!(exr::read_stamp(out), Ok(Some(_))) {
+        bail!(
+            "{} exists and is not an image tessera wrote: choose another -o, or pass --overwrite",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+/// Fetch a job's current image into `out` (atomically).
+async fn fetch_to(client: &mut Client, id: &str, out: &std::path::Path) -> Result<()> {
+    let mut stream = client
+        .fetch_image(FetchImageRequest {
+            job_id: id.to_string(),
+        })
+        .await
+        .map_err(|s| call_failed("fetching the image", s))?
+        .into_inner();
+    let mut bytes = Vec::new();
+    while let Some(piece) = stream
+        .message()
+        .await
+        .map_err(|s| call_failed("fetching the image", s))?
+    {
+        bytes.extend_from_slice(&piece.data);
+    }
+    exr::write_atomically(out, |w| std::io::Write::write_all(w, &bytes))
+        .with_context(|| format!("cannot write {}", out.display()))?;
+    crate::log::emit!(false, "image.fetched", { output = %out.display(), bytes = bytes.len() as u64, },
+        "wrote {} ({} bytes)", out.display(), bytes.len());
+    Ok(())
+}
+
+fn short(id: &str) -> &str {
+    tessera_job::identity::short_id(id)
+}
+
+#[derive(Args)]
+pub struct JobsArgs {
+    #[command(flatten)]
+    connect: ConnectArgs,
+    /// One JSON object: every job and worker with all their fields.
+    #[arg(long)]
+    json: bool,
+}
+
+fn duration(secs: f64) -> String {
+    if secs < 0.0 || !secs.is_finite() {
+        return "-".into();
+    }
+    crate::console::eta_text(secs)
+}
+
+pub fn jobs(args: JobsArgs) -> Result<()> {
+    let rt = runtime()?;
+    let reply = rt.block_on(async { list(&mut args.connect.client().await?).await })?;
+    if args.json {
+        let jobs: Vec<_> = reply
+            .jobs
+            .iter()
+            .map(|j| {
+                serde_json::json!({
+                    "id": j.job_id, "name": j.name, "state": j.state, "priority": j.priority,
+                    "width": j.width, "height": j.height, "spp": j.spp,
+                    "samples_done": j.samples_done, "samples_total": j.samples_total,
+                    "workers": j.workers, "samples_per_second": j.samples_per_second,
+                    "eta_seconds": (j.eta_seconds >= 0.0).then_some(j.eta_seconds),
+                    "submitted_unix": j.submitted_unix,
+                })
+            })
+            .collect();
+        let workers: Vec<_> = reply
+            .workers
+            .iter()
+            .map(|w| {
+                serde_json::json!({
+                    "id": w.worker_id, "name": w.name, "address": w.address,
+                    "threads": w.threads, "samples_per_second": w.samples_per_second,
+                    "busy": w.busy, "silent_seconds": w.silent_seconds,
+                    "batches_held": w.batches_held,
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({ "jobs": jobs, "workers": workers })
+        );
+        return Ok(());
+    }
+    println!(
+        "{:<12}  {:<20}  {:<9}  {:>4}  {:>6}  {:>14}  {:>7}  {:>8}  {:>7}",
+        "ID", "NAME", "STATE", "PRI", "DONE", "SPP", "WORKERS", "MS/S", "ETA"
+    );
+    for j in &reply.jobs {
+        let percent = 100.0 * j.samples_done as f64 / j.samples_total.max(1) as f64;
+        let pixels = (j.width as u64 * j.height as u64).max(1);
+        println!(
+            "{:<12}  {:<20}  {:<9}  {:>4}  {:>5.1}%  {:>14}  {:>7}  {:>8.2}  {:>7}",
+            short(&j.job_id),
+            j.name.chars().take(20).collect::<String>(),
+            j.state,
+            j.priority,
+            percent,
+            format!("{}/{}", j.samples_done / pixels, j.spp),
+            j.workers,
+            j.samples_per_second / 1e6,
+            duration(j.eta_seconds)
+        );
+    }
+    if !reply.workers.is_empty() {
+        println!();
+        println!(
+            "{:<6}  {:<28}  {:<21}  {:>7}  {:>8}  {:>5}  {:>9}",
+            "WORKER", "NAME", "ADDRESS", "THREADS", "MS/S", "BUSY", "LAST SEEN"
+        );
+        for w in &reply.workers {
+            println!(
+                "{:<6}  {:<28}  {:<21}  {:>7}  {:>8.2}  {:>4.0}%  {:>8.1}s",
+                w.worker_id,
+                w.name.chars().take(28).collect::<String>(),
+                w.address,
+                w.threads,
+                w.samples_per_second / 1e6,
+                100.0 * w.busy,
+                w.silent_seconds
+            );
+        }
+    }
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct ControlArgs {
+    /// The job's id, or a unique prefix of it (tessera jobs lists them).
+    job: String,
+    #[command(flatten)]
+    connect: ConnectArgs,
+}
+
+#[derive(Args)]
+pub struct PriorityArgs {
+    /// The job's id, or a unique prefix of it.
+    job: String,
+    /// The new priority: higher runs first.
+    #[arg(allow_negative_numbers = true)]
+    priority: i32,
+    #[command(flatten)]
+    connect: ConnectArgs,
+}
+
+/// Pause, resume, cancel or reprioritise a job; prints what it is now.
+pub fn control(job: &str, connect: &ConnectArgs, action: JobAction, priority: i32) -> Result<()> {
+    let rt = runtime()?;
+    let info = rt.block_on(async {
+        let mut client = connect.client().await?;
+        Ok::<_, anyhow::Error>(
+            client
+                .control_job(ControlJobRequest {
+                    job_id: job.to_string(),
+                    action: action as i32,
+                    priority,
+                })
+                .await
+                .map_err(|s| call_failed("changing the job", s))?
+                .into_inner(),
+        )
+    })?;
+    crate::log::emit!(false, "job.changed", { job_id = %info.job_id, state = %info.state, priority = info.priority as i64, },
+        "job {} ({}) is {}, priority {}", short(&info.job_id), info.name, info.state, info.priority);
+    Ok(())
+}
+
+pub fn control_args(args: ControlArgs, action: JobAction) -> Result<()> {
+    control(&args.job, &args.connect, action, 0)
+}
+
+pub fn priority(args: PriorityArgs) -> Result<()> {
+    control(&args.job, &args.connect, JobAction::Priority, args.priority)
+}
+
+#[derive(Args)]
+pub struct FetchArgs {
+    /// The job's id, or a unique prefix of it.
+    job: String,
+    /// Where the EXR goes.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Replace an existing file that is not an image tessera wrote.
+    #[arg(long)]
+    overwrite: bool,
+    #[command(flatten)]
+    connect: ConnectArgs,
+}
+
+pub fn fetch(args: FetchArgs) -> Result<()> {
+    check_output(&args.output, args.overwrite)?;
+    let rt = runtime()?;
+    rt.block_on(async {
+        let mut client = args.connect.client().await?;
+        fetch_to(&mut client, &args.job, &args.output).await
+    })
+}
