@@ -26,7 +26,7 @@ done_of() { "$T" jobs --json | python3 -c "import json,sys; j=[j for j in json.l
 "$T" coordinator --listen 127.0.0.1:$PORT --state state 2> service1.log &
 SERVICE=$!
 sleep 0.5
-"$T" worker --threads 2 --no-cache --name demo-worker 2> worker.log &
+"$T" worker --coordinator "$URL" --threads 2 --no-cache --name demo-worker 2> worker.log &
 WORKER=$!
 LOW=$("$T" submit --spp "$LOW_SPP" --name low --priority 0 2>/dev/null)
 echo "$(stamp) submitted low  $LOW (priority 0, Cornell box, $LOW_SPP spp)"
@@ -48,7 +48,7 @@ echo "$(stamp) restarted: low at $(done_of "$LOW")"
 while [ "$(state_of "$LOW")" != done ]; do sleep 0.2; done
 echo "$(stamp) low is done"
 "$T" jobs
-kill -0 $WORKER && echo "the worker (pid $WORKER) ran through both jobs and the restart: $(grep -c '"joined"\|joined' worker.log) join(s), $(grep -c 'reconnected\|Reconnected' worker.log) reconnection(s)"
+kill -0 $WORKER && echo "the worker (pid $WORKER) ran through both jobs and the restart: $(grep -c 'joined' worker.log) join(s), $(grep -c 'lost the coordinator' worker.log) loss(es) of the coordinator"
 grep -h "done:" service1.log service2.log | sed 's/^/  /'
 "$T" fetch "$LOW" -o low.exr 2>/dev/null
 "$T" fetch "$HIGH" -o high.exr 2>/dev/null

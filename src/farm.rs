@@ -156,7 +156,11 @@ pub struct CoordinatorArgs {
 #[derive(Args)]
 pub struct WorkerArgs {
     /// The coordinator's URL.
-    #[arg(long, default_value = "http://127.0.0.1:7878")]
+    #[arg(
+        long,
+        env = "TESSERA_COORDINATOR",
+        default_value = "http://127.0.0.1:7878"
+    )]
     coordinator: String,
     /// Render threads. Default: all cores.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]

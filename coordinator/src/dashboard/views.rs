@@ -22,6 +22,9 @@ use crate::queue::Queue;
 
 /// How often a job page is sent the tiles that changed.
 const TILE_PERIOD: Duration = Duration::from_millis(250);
+/// The most a job page is sent a second, about: a busy job changes every tile between two
+/// sends, and a live preview needs no more than this.
+const VIEWER_BYTES_PER_SECOND: f64 = 2e6;
 /// How often the job list is pushed, and the error estimate sampled.
 const STATUS_PERIOD: Duration = Duration::from_secs(1);
 /// Error estimates kept per job (one a second, the older ones thinned).
@@ -145,6 +148,7 @@ pub(crate) fn job_stream(queue: Arc<Queue>, errors: Arc<ErrorHistory>, id: Strin
         let mut sent: Vec<u64> = Vec::new();
         let mut sent_retired = false;
         let mut tick = tokio::time::interval(TILE_PERIOD);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let mut last_info = Instant::now() - STATUS_PERIOD;
         loop {
             tick.tick().await;
@@ -191,18 +195,21 @@ pub(crate) fn job_stream(queue: Arc<Queue>, errors: Arc<ErrorHistory>, id: Strin
                 Source::Retired => Vec::new(),
             };
             // A few tiles an event, so that a big first frame arrives in pieces.
+            let mut bytes = 0;
             for chunk in tiles.chunks(16) {
-                events.push(
-                    SseEvent::default()
-                        .event("tiles")
-                        .data(json!(chunk).to_string()),
-                );
+                let data = json!(chunk).to_string();
+                bytes += data.len();
+                events.push(SseEvent::default().event("tiles").data(data));
             }
             for e in events {
                 if tx.send(e).await.is_err() {
                     return;
                 }
             }
+            // Past the page's byte rate, the next send waits: the tiles merged meanwhile go
+            // out together then.
+            let over = bytes as f64 / VIEWER_BYTES_PER_SECOND;
+            tokio::time::sleep(Duration::from_secs_f64(over)).await;
         }
     });
     sse(rx)
