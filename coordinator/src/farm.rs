@@ -199,14 +199,7 @@ impl Farm {
         let job = &mut self.jobs[i];
         let live = job.live.take()?;
         job.record.samples_done = live.state.counters().samples_merged;
-        let c = live.state.counters();
-        let r = &mut self.retired;
-        r.merged += c.merged;
-        r.duplicates_dropped += c.duplicates_dropped;
-        r.rejected += c.rejected;
-        r.leases_expired += c.leases_expired;
-        r.backups_issued += c.backups_issued;
-        r.samples_merged += c.samples_merged;
+        self.retired.add(&live.state.counters());
         Some(live)
     }
 
@@ -214,13 +207,7 @@ impl Farm {
     pub fn counters(&self) -> JobCounters {
         let mut total = self.retired;
         for live in self.jobs.iter().filter_map(|j| j.live.as_ref()) {
-            let c = live.state.counters();
-            total.merged += c.merged;
-            total.duplicates_dropped += c.duplicates_dropped;
-            total.rejected += c.rejected;
-            total.leases_expired += c.leases_expired;
-            total.backups_issued += c.backups_issued;
-            total.samples_merged += c.samples_merged;
+            total.add(&live.state.counters());
         }
         total
     }
@@ -765,6 +752,21 @@ mod tests {
         ));
         let other = farm.join("v", "127.0.0.1:2", 1, later).unwrap();
         assert_eq!(farm.lease(&other, 0.0, 0, later).unwrap().batches.len(), 2);
+    }
+
+    #[test]
+    fn names_are_unique_among_connected_workers_and_ids_are_not_names() {
+        let mut farm = Farm::new(false);
+        let t = Instant::now();
+        let ids: Vec<String> = (0..3)
+            .map(|_| farm.join("vm:1", "10.0.0.1:1", 1, t).unwrap())
+            .collect();
+        assert_eq!(ids, ["#1", "#2", "#3"]);
+        let names: Vec<String> = farm.workers(t).into_iter().map(|w| w.name).collect();
+        assert_eq!(names, ["vm:1", "vm:1-2", "vm:1-3"]);
+        // A person's name like the old ids (`w1`) is kept as given.
+        farm.join("w1", "10.0.0.2:1", 1, t).unwrap();
+        assert_eq!(farm.workers(t)[3].name, "w1");
     }
 
     #[test]

@@ -124,6 +124,18 @@ pub struct JobCounters {
     pub samples_merged: u64,
 }
 
+impl JobCounters {
+    /// Add another job's counters (a farm's totals).
+    pub fn add(&mut self, o: &JobCounters) {
+        self.merged += o.merged;
+        self.duplicates_dropped += o.duplicates_dropped;
+        self.rejected += o.rejected;
+        self.leases_expired += o.leases_expired;
+        self.backups_issued += o.backups_issued;
+        self.samples_merged += o.samples_merged;
+    }
+}
+
 pub struct JobState {
     plan: Plan,
     film: Film,
@@ -141,6 +153,8 @@ pub struct JobState {
     /// One bit per batch (dense index): merged.
     merged: Vec<u64>,
     workers: HashMap<String, Worker>,
+    /// Ids for workers that join this job alone (its unit tests; the farm gives real ids).
+    #[cfg(test)]
     next_worker: u64,
     counters: JobCounters,
     stats: PathStats,
@@ -184,6 +198,7 @@ impl JobState {
             ever_held: HashMap::new(),
             merged: done,
             workers: HashMap::new(),
+            #[cfg(test)]
             next_worker: 1,
             counters,
             stats: PathStats::default(),
@@ -320,19 +335,6 @@ impl JobState {
         }
     }
 
-    /// `name`, or `name-2`, `name-3`, … if a connected worker goes by it already (two
-    /// containers of one image, a worker restarted while its predecessor's leases run out).
-    fn unique_name(&self, name: String) -> String {
-        let taken = |n: &str| self.workers.values().any(|w| w.name == n);
-        if !taken(&name) {
-            return name;
-        }
-        (2..)
-            .map(|k| format!("{name}-{k}"))
-            .find(|n| !taken(n))
-            .expect("an unused suffix")
-    }
-
     /// A worker the farm knows already (by its id) starts taking work from this job. Nothing is
     /// published: the farm announces workers once, not once per job.
     pub fn admit(&mut self, id: &str, name: &str, address: &str, threads: u32, now: Instant) {
@@ -387,42 +389,6 @@ impl JobState {
     /// Batches `worker` holds a lease on.
     pub fn held_by(&self, worker: &str) -> usize {
         self.workers.get(worker).map_or(0, |w| w.leased.len())
-    }
-
-    /// A new worker joins; returns its id, or refuses it when [`MAX_WORKERS`] are joined.
-    pub fn join(
-        &mut self,
-        name: &str,
-        address: &str,
-        threads: u32,
-        now: Instant,
-    ) -> Result<String, RequestError> {
-        if self.workers.len() >= MAX_WORKERS {
-            return Err(RequestError::TooManyWorkers(self.workers.len()));
-        }
-        let name = self.unique_name(name.chars().take(128).collect());
-        // `#N`: not a name a host or a person gives, so ids and names never read alike.
-        let id = format!("#{}", self.next_worker);
-        self.next_worker += 1;
-        self.events.push(Event::WorkerJoined {
-            worker: id.clone(),
-            name: name.clone(),
-            address: address.to_string(),
-            threads: threads.max(1),
-        });
-        self.workers.insert(
-            id.clone(),
-            Worker {
-                name: name.to_string(),
-                address: address.to_string(),
-                last_seen: now,
-                leased: HashSet::new(),
-                samples_per_second: 0.0,
-                threads: threads.max(1),
-                told_done: false,
-            },
-        );
-        Ok(id)
     }
 
     fn touch(&mut self, worker: &str, now: Instant) -> Result<&mut Worker, RequestError> {
@@ -708,6 +674,22 @@ mod tests {
     use tessera_job::PixelSum;
     use tessera_job::sums::encode_sums;
 
+    impl JobState {
+        /// A worker joins this job alone (the farm gives ids in a coordinator): `#1`, `#2`, ….
+        fn join(
+            &mut self,
+            name: &str,
+            address: &str,
+            threads: u32,
+            now: Instant,
+        ) -> Result<String, RequestError> {
+            let id = format!("#{}", self.next_worker);
+            self.next_worker += 1;
+            self.admit(&id, name, address, threads, now);
+            Ok(id)
+        }
+    }
+
     fn state() -> JobState {
         let plan = Plan::new(8, 4, 4, 4, 2); // 2 tiles × 2 passes
         JobState::new(plan, Film::new(8, 4, 4), &HashSet::new())
@@ -892,21 +874,6 @@ mod tests {
         let zero = s.join("zero", "z", 0, t).unwrap();
         assert!(s.lease(&zero, 0.0, 2, t).unwrap().batches.is_empty());
         assert_eq!(s.lease(&zero, 0.0, 1, t).unwrap().batches.len(), 2);
-    }
-
-    #[test]
-    fn names_are_unique_among_connected_workers_and_ids_are_not_names() {
-        let mut s = state();
-        let t = Instant::now();
-        let ids: Vec<String> = (0..3)
-            .map(|_| s.join("vm:1", "10.0.0.1:1", 1, t).unwrap())
-            .collect();
-        assert_eq!(ids, ["#1", "#2", "#3"]);
-        let names: Vec<String> = s.status(t).workers.into_iter().map(|w| w.name).collect();
-        assert_eq!(names, ["vm:1", "vm:1-2", "vm:1-3"]);
-        // A person's name like the old ids (`w1`) is kept as given.
-        s.join("w1", "10.0.0.2:1", 1, t).unwrap();
-        assert_eq!(s.status(t).workers[3].name, "w1");
     }
 
     #[test]
