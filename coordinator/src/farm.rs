@@ -268,15 +268,8 @@ impl Farm {
     pub fn take_events(&mut self) -> Vec<Event> {
         let mut out = std::mem::take(&mut self.events);
         for live in self.jobs.iter_mut().filter_map(|j| j.live.as_mut()) {
-            // Workers come and go once for the farm, not once per job.
-            out.extend(live.state.take_events().into_iter().filter(|e| {
-                !matches!(
-                    e,
-                    Event::WorkerJoined { .. }
-                        | Event::WorkerLeft { .. }
-                        | Event::WorkerLost { .. }
-                )
-            }));
+            // Workers come and go in the farm's events; a job's are about its batches.
+            out.extend(live.state.take_events());
         }
         out
     }

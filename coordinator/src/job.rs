@@ -5,8 +5,10 @@
 //! - Batches are handed out pass-major. A lease is sized to about [`LEASE_TARGET`] of the
 //!   worker's own measured throughput.
 //! - A lease lives while its worker does: every call from the worker (heartbeats above all)
-//!   extends it; a worker silent for [`WORKER_TIMEOUT`] is lost and its leases go back to the
-//!   front of the queue.
+//!   extends it; a worker the farm finds silent for [`WORKER_TIMEOUT`] is lost
+//!   ([`JobState::expire_worker`]) and its leases go back to the front of the queue. Which
+//!   workers exist, their names and ids, and telling them there is no more work are the farm's
+//!   (`farm.rs`).
 //! - Near the end, a worker about to run out of work (no more batches in hand than threads)
 //!   may get a duplicate of an outstanding batch (a backup task); the first result wins.
 //!   Results are deterministic, so the duplicate is harmless.
@@ -65,7 +67,6 @@ struct Worker {
     samples_per_second: f64,
     /// Render threads, as the worker said when it joined (at least 1).
     threads: u32,
-    told_done: bool,
 }
 
 /// What a submission did.
@@ -283,15 +284,6 @@ impl JobState {
         self.total_samples
     }
 
-    pub fn worker_count(&self) -> usize {
-        self.workers.len()
-    }
-
-    /// Whether every worker still known has been told that the job is done.
-    pub fn all_told_done(&self) -> bool {
-        self.workers.values().all(|w| w.told_done)
-    }
-
     pub fn take_events(&mut self) -> Vec<Event> {
         std::mem::take(&mut self.events)
     }
@@ -347,7 +339,6 @@ impl JobState {
                 leased: HashSet::new(),
                 samples_per_second: 0.0,
                 threads: threads.max(1),
-                told_done: false,
             });
     }
 
@@ -400,12 +391,9 @@ impl JobState {
         Ok(w)
     }
 
-    /// Extend the worker's leases; returns whether the job is done.
-    pub fn heartbeat(&mut self, worker: &str, now: Instant) -> Result<bool, RequestError> {
-        let done = self.is_complete();
-        let w = self.touch(worker, now)?;
-        w.told_done |= done;
-        Ok(done)
+    /// Extend the worker's leases.
+    pub fn heartbeat(&mut self, worker: &str, now: Instant) -> Result<(), RequestError> {
+        self.touch(worker, now).map(|_| ())
     }
 
     /// Hand `worker` about [`LEASE_TARGET`] of work at `samples_per_second` (its own measure;
@@ -434,7 +422,6 @@ impl JobState {
         let done = self.is_complete();
         let w = self.touch(worker, now)?;
         if done {
-            w.told_done = true;
             return Ok(LeaseOutcome {
                 batches: Vec::new(),
                 job_done: true,
@@ -515,10 +502,8 @@ impl JobState {
         }
         if self.is_merged(batch) {
             self.counters.duplicates_dropped += 1;
-            let complete = self.is_complete();
             if let Some(w) = self.workers.get_mut(worker) {
                 w.leased.remove(&batch);
-                w.told_done |= complete;
             }
             return Ok(SubmitOutcome::Duplicate);
         }
@@ -554,12 +539,6 @@ impl JobState {
             }
         }
         self.ever_held.remove(&batch);
-        if self.is_complete() {
-            // The reply tells the worker so.
-            if let Some(w) = self.workers.get_mut(worker) {
-                w.told_done = true;
-            }
-        }
         Ok(SubmitOutcome::Merged)
     }
 
@@ -603,22 +582,6 @@ impl JobState {
         self.release(worker, &w.leased)
     }
 
-    /// The worker leaves: its leases go back to the queue.
-    pub fn leave(&mut self, worker: &str, reason: &str) -> Result<(), RequestError> {
-        let w = self
-            .workers
-            .remove(worker)
-            .ok_or_else(|| RequestError::UnknownWorker(worker.to_string()))?;
-        let requeued = self.release(worker, &w.leased);
-        self.events.push(Event::WorkerLeft {
-            worker: worker.to_string(),
-            name: w.name,
-            reason: reason.chars().take(256).collect(),
-            requeued,
-        });
-        Ok(())
-    }
-
     /// Drop `worker` from the holders of `batches`; those nobody holds go back to the front of
     /// the queue, in hand-out order. Returns how many went back.
     fn release(&mut self, worker: &str, batches: &HashSet<BatchId>) -> usize {
@@ -639,32 +602,6 @@ impl JobState {
             self.requeued.push_front(*b);
         }
         back.len()
-    }
-
-    /// Expire the leases of workers silent for longer than [`WORKER_TIMEOUT`].
-    pub fn expire(&mut self, now: Instant) {
-        let lost: Vec<String> = self
-            .workers
-            .iter()
-            .filter(|(_, w)| now.duration_since(w.last_seen) > WORKER_TIMEOUT)
-            .map(|(id, _)| id.clone())
-            .collect();
-        for id in lost {
-            let w = self.workers.remove(&id).expect("listed above");
-            let requeued = self.release(&id, &w.leased);
-            self.counters.leases_expired += w.leased.len() as u64;
-            if w.told_done {
-                continue;
-            }
-            self.events.push(Event::WorkerLost {
-                worker: id.clone(),
-                name: w.name,
-                address: w.address,
-                silent_secs: now.duration_since(w.last_seen).as_secs_f64(),
-                leases_expired: w.leased.len(),
-                requeued,
-            });
-        }
     }
 }
 
@@ -781,12 +718,9 @@ mod tests {
         let b = s.join("b", "y", 1, t).unwrap();
         let lease_a = s.lease(&a, 0.0, 0, t).unwrap();
         s.heartbeat(&b, t + WORKER_TIMEOUT).unwrap();
-        s.expire(t + WORKER_TIMEOUT + Duration::from_millis(1));
-        assert!(
-            s.take_events()
-                .iter()
-                .any(|e| matches!(e, Event::WorkerLost { worker, .. } if *worker == a))
-        );
+        // The farm finds it silent (farm.rs tests the timeout and the `WorkerLost` event).
+        assert_eq!(s.expire_worker(&a), lease_a.batches.len());
+        assert_eq!(s.counters().leases_expired, lease_a.batches.len() as u64);
         let lease_b = s.lease(&b, 0.0, 0, t + WORKER_TIMEOUT).unwrap();
         assert_eq!(
             lease_b.batches, lease_a.batches,
