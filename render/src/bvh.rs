@@ -15,7 +15,10 @@ use std::time::Duration;
 use glam::Vec3A;
 use obvhs::{
     BvhBuildParams,
-    cwbvh::{CwBvh, builder::build_cwbvh_from_tris},
+    aabb::Aabb,
+    bvh2::reinsertion::ReinsertionOptimizer,
+    cwbvh::{CwBvh, builder::build_cwbvh_from_tris, bvh2_to_cwbvh::bvh2_to_cwbvh},
+    ploc::PlocBuilder,
     ray::{Ray, RayHit},
 };
 
@@ -64,18 +67,25 @@ pub struct Bvh {
 
 impl Bvh {
     pub fn build(triangles: &[Triangle], preset: BvhPreset) -> Bvh {
-        Bvh::from_triangles(triangles.to_vec(), preset)
+        let positions: Vec<Vec3A> = triangles.iter().flat_map(|t| t.p).collect();
+        let indices: Vec<[u32; 3]> = (0..triangles.len() as u32)
+            .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+            .collect();
+        Bvh::from_mesh(&positions, &indices, preset)
     }
 
-    /// [`Bvh::build`] from triangles it may consume: their storage becomes obvhs's input in
-    /// place, and obvhs's own copy of the leaf order is taken, not cloned, so building holds one
-    /// copy of the triangles besides the BVH.
-    pub fn from_triangles(triangles: Vec<Triangle>, preset: BvhPreset) -> Bvh {
+    /// The BVH of an indexed mesh: triangle `t` has the vertices `positions[triangles[t][k]]`,
+    /// and a hit's `prim` is its `t`. Built with no copy of the triangles beside the BVH: obvhs
+    /// gets their boxes, which go as soon as its binary tree is built, before that tree is
+    /// collapsed into the 8-wide one; the triangles the traversal tests are gathered last, in
+    /// leaf order, once obvhs's temporary structures are gone.
+    pub fn from_mesh(positions: &[Vec3A], triangles: &[[u32; 3]], preset: BvhPreset) -> Bvh {
+        let vertices = |t: &[u32; 3]| t.map(|i| positions[i as usize]);
         let mut extent = 0.0f32;
         if let Some(first) = triangles.first() {
-            let (mut lo, mut hi) = (first.p[0], first.p[0]);
-            for t in &triangles {
-                for v in t.p {
+            let (mut lo, mut hi) = (vertices(first)[0], vertices(first)[0]);
+            for t in triangles {
+                for v in vertices(t) {
                     lo = lo.min(v);
                     hi = hi.max(v);
                 }
@@ -97,24 +107,14 @@ impl Bvh {
                 inv_k: 1.0 / k,
             };
         }
-        // Same size and alignment: collected in place.
-        let obvhs_tris: Vec<obvhs::triangle::Triangle> = triangles
-            .into_iter()
-            .map(|t| obvhs::triangle::Triangle {
-                v0: t.p[0],
-                v1: t.p[1],
-                v2: t.p[2],
-            })
-            .collect();
-        let mut cwbvh =
-            build_cwbvh_from_tris(&obvhs_tris, preset.params(), &mut Duration::default());
+        let mut cwbvh = build_cwbvh(triangles.len(), |t| vertices(&triangles[t]), preset);
         // Traversal hands out leaf slots, never `primitive_indices`: it is our `order`.
         let order = std::mem::take(&mut cwbvh.primitive_indices);
         let tris = order
             .iter()
             .map(|&i| {
-                let t = &obvhs_tris[i as usize];
-                TriangleSoa::from(&Triangle::new(t.v0, t.v1, t.v2))
+                let [a, b, c] = vertices(&triangles[i as usize]);
+                TriangleSoa::from(&Triangle::new(a, b, c))
             })
             .collect();
         Bvh {
@@ -214,6 +214,36 @@ impl Bvh {
             }
         })
     }
+}
+
+/// obvhs's CWBVH over `count` triangles, `vertices(t)` giving triangle `t`'s corners: its
+/// `build_cwbvh_from_tris` for the presets that split triangles (those need the triangles
+/// themselves), else the same steps from the triangles' boxes alone, each structure dropped as
+/// soon as the next step no longer needs it.
+fn build_cwbvh(count: usize, vertices: impl Fn(usize) -> [Vec3A; 3], preset: BvhPreset) -> CwBvh {
+    let params = preset.params();
+    if params.pre_split {
+        let tris: Vec<obvhs::triangle::Triangle> = (0..count)
+            .map(|t| {
+                let [v0, v1, v2] = vertices(t);
+                obvhs::triangle::Triangle { v0, v1, v2 }
+            })
+            .collect();
+        return build_cwbvh_from_tris(&tris, params, &mut Duration::default());
+    }
+    let boxes: Vec<Aabb> = (0..count)
+        .map(|t| Aabb::from_points(&vertices(t)))
+        .collect();
+    let mut bvh2 = PlocBuilder::with_capacity(count).build(
+        params.ploc_search_distance,
+        &boxes,
+        (0..count as u32).collect(),
+        params.sort_precision,
+        params.search_depth_threshold,
+    );
+    drop(boxes);
+    ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
+    bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false)
 }
 
 /// Brute force over every triangle: the reference the BVH is tested against.

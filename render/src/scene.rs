@@ -76,11 +76,6 @@ impl Scene {
             materials,
             warnings,
         } = desc;
-        let triangles = triangles_of(&mesh);
-        let normals: Vec<Vec3A> = triangles
-            .iter()
-            .map(|t| t.normal().expect("degenerate triangles were dropped"))
-            .collect();
         let mut textures: Vec<Texture> = Vec::new();
         let mut by_key: HashMap<String, u32> = HashMap::new();
         let mut failure: Option<SceneError> = None;
@@ -117,21 +112,31 @@ impl Scene {
         if let Some(e) = failure {
             return Err(e);
         }
+        // The BVH's build is the load's peak: it comes before anything else per triangle.
+        let bvh = Bvh::from_mesh(&mesh.positions, &mesh.triangles, BvhPreset::default());
+        let triangle = |t: usize| {
+            let [a, b, c] = mesh.vertices(t);
+            Triangle::new(a, b, c)
+        };
+        let normals: Vec<Vec3A> = (0..mesh.triangles.len())
+            .map(|t| {
+                triangle(t)
+                    .normal()
+                    .expect("degenerate triangles were dropped")
+            })
+            .collect();
         let has_cutouts = materials.iter().any(|m| m.cutout.is_some());
-        let emitters: Vec<Emitter> = triangles
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| materials[mesh.material_of[*i] as usize].is_emissive())
-            .map(|(i, t)| {
+        let emitters: Vec<Emitter> = (0..mesh.triangles.len())
+            .filter(|&i| materials[mesh.material_of[i] as usize].is_emissive())
+            .map(|i| {
                 Emitter::new(
                     i as u32,
-                    *t,
+                    triangle(i),
                     normals[i],
                     materials[mesh.material_of[i] as usize].emission,
                 )
             })
             .collect();
-        let bvh = Bvh::from_triangles(triangles, BvhPreset::default());
         Ok(Scene {
             name,
             camera: Camera::from_spec(&camera, width, height),
@@ -219,7 +224,7 @@ impl Scene {
 
     /// Rebuild the BVH with another preset (the benchmark compares them).
     pub fn rebuild_bvh(&mut self, preset: BvhPreset) {
-        self.bvh = Bvh::from_triangles(triangles_of(&self.mesh), preset);
+        self.bvh = Bvh::from_mesh(&self.mesh.positions, &self.mesh.triangles, preset);
     }
 
     pub fn triangle_count(&self) -> usize {
@@ -252,14 +257,4 @@ impl Scene {
     pub fn pixel_count(&self) -> u64 {
         self.width as u64 * self.height as u64
     }
-}
-
-/// Every triangle of the mesh, in order.
-fn triangles_of(mesh: &Mesh) -> Vec<Triangle> {
-    (0..mesh.triangles.len())
-        .map(|t| {
-            let [a, b, c] = mesh.vertices(t);
-            Triangle::new(a, b, c)
-        })
-        .collect()
 }

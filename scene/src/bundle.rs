@@ -147,14 +147,15 @@ fn read_file(dir: &Path, rel: &str, referenced_by: &str) -> Result<Vec<u8>, Scen
     std::fs::read(&real).map_err(cannot)
 }
 
-/// The `mtllib` names an OBJ file asks for (a line may name several).
+/// The `mtllib` names an OBJ file asks for (a line may name several). Scans the bytes: only
+/// the lines that are `mtllib` statements are read as text.
 pub(crate) fn mtllibs(obj: &[u8]) -> Vec<String> {
-    let text = String::from_utf8_lossy(obj);
-    text.lines()
-        .filter_map(|l| l.trim_start().strip_prefix("mtllib"))
-        .filter(|rest| rest.starts_with(char::is_whitespace))
+    obj.split(|&b| b == b'\n')
+        .filter_map(|l| l.trim_ascii_start().strip_prefix(b"mtllib"))
+        .filter(|rest| rest.first().is_some_and(u8::is_ascii_whitespace))
         .flat_map(|rest| {
-            rest.split_whitespace()
+            String::from_utf8_lossy(rest)
+                .split_whitespace()
                 .map(str::to_string)
                 .collect::<Vec<_>>()
         })

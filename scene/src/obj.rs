@@ -76,8 +76,8 @@ pub(crate) fn read(
     let mut corners: Vec<Corner> = Vec::new();
     for (i, raw) in text.lines().enumerate() {
         let n = i + 1;
-        let line = raw.trim();
-        let mut words = line.split_whitespace();
+        let line = raw.trim_ascii();
+        let mut words = line.split_ascii_whitespace();
         let Some(key) = words.next() else { continue };
         let at = |m: String| SceneError::at(file, n, m);
         match key {
@@ -175,7 +175,7 @@ pub(crate) fn read(
                 }
             }
             "usemtl" => {
-                let name = line["usemtl".len()..].trim();
+                let name = line["usemtl".len()..].trim_ascii();
                 current = Some(match material(name) {
                     Some(id) => id,
                     None => {
