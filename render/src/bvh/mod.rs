@@ -12,17 +12,19 @@
 
 use std::time::Duration;
 
-use glam::Vec3A;
+use glam::{UVec2, Vec3A};
 use obvhs::{
     BvhBuildParams,
     aabb::Aabb,
     bvh2::reinsertion::ReinsertionOptimizer,
-    cwbvh::{CwBvh, builder::build_cwbvh_from_tris, bvh2_to_cwbvh::bvh2_to_cwbvh},
+    cwbvh::{CwBvh, builder::build_cwbvh_from_tris, bvh2_to_cwbvh::bvh2_to_cwbvh, node::CwBvhNode},
     ploc::PlocBuilder,
-    ray::{Ray, RayHit},
+    ray::Ray,
 };
 
 use crate::geometry::{PreparedRay, Triangle, TriangleSoa};
+
+mod wide;
 
 /// Which obvhs build preset to use (the benchmark compares them).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -63,6 +65,8 @@ pub struct Bvh {
     /// The exact power of two that scales directions handed to obvhs (see the module docs).
     k: f32,
     inv_k: f32,
+    /// The CPU has AVX2: nodes are tested with [`wide::intersect_avx2`].
+    avx2: bool,
 }
 
 impl Bvh {
@@ -105,6 +109,7 @@ impl Bvh {
                 order: Vec::new(),
                 k,
                 inv_k: 1.0 / k,
+                avx2: false,
             };
         }
         let mut cwbvh = build_cwbvh(triangles.len(), |t| vertices(&triangles[t]), preset);
@@ -123,6 +128,7 @@ impl Bvh {
             order,
             k,
             inv_k: 1.0 / k,
+            avx2: wide::has_avx2(),
         }
     }
 
@@ -160,24 +166,75 @@ impl Bvh {
         accept: impl Fn(u32, [f32; 3]) -> bool,
     ) -> Option<Hit> {
         let cwbvh = self.cwbvh.as_ref()?;
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where the CPU has AVX2.
+            return unsafe { self.closest_avx2(cwbvh, origin, dir, t_max, accept) };
+        }
+        self.closest_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
+            node.intersect_ray(ray, oct)
+        })
+    }
+
+    /// [`closest_with`](Self::closest_with) compiled for AVX2, with the 8-wide node test.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn closest_avx2(
+        &self,
+        cwbvh: &CwBvh,
+        origin: Vec3A,
+        dir: Vec3A,
+        t_max: f32,
+        accept: impl Fn(u32, [f32; 3]) -> bool,
+    ) -> Option<Hit> {
+        self.closest_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
+            // SAFETY: this runs only inside an AVX2 function.
+            unsafe { wide::intersect_avx2(node, ray, oct) }
+        })
+    }
+
+    /// obvhs's closest-hit traversal (its `ray_traverse`, step for step) with the node test
+    /// `node_test` and our watertight triangle test.
+    #[inline(always)]
+    fn closest_with(
+        &self,
+        cwbvh: &CwBvh,
+        origin: Vec3A,
+        dir: Vec3A,
+        t_max: f32,
+        accept: impl Fn(u32, [f32; 3]) -> bool,
+        node_test: impl Fn(&CwBvhNode, &Ray, u32) -> u32,
+    ) -> Option<Hit> {
         let ray = PreparedRay::new(origin, dir);
-        let mut best: Option<Hit> = None;
-        let mut hit = RayHit::none();
         let (k, inv_k) = (self.k, self.inv_k);
-        cwbvh.ray_traverse(
-            self.obvhs_ray(origin, dir, t_max),
-            &mut hit,
-            |r, id| match self.tris[id].intersect(&ray, r.tmax * k) {
-                Some(h) if accept(self.order[id], h.b) => {
-                    best = Some(Hit {
-                        prim: id as u32,
-                        t: h.t,
-                        b: h.b,
-                    });
-                    h.t * inv_k
+        let mut best: Option<Hit> = None;
+        let mut traverse_ray = self.obvhs_ray(origin, dir, t_max);
+        let mut state = cwbvh.new_traversal(traverse_ray.direction);
+        let mut node;
+        obvhs::traverse!(
+            cwbvh,
+            node,
+            state,
+            node_test(node, &traverse_ray, state.oct_inv4),
+            {
+                let id = state.primitive_id as usize;
+                if let Some(h) = self.tris[id].intersect(&ray, traverse_ray.tmax * k)
+                    && accept(self.order[id], h.b)
+                {
+                    let t = h.t * inv_k;
+                    if t < traverse_ray.tmax {
+                        best = Some(Hit {
+                            prim: id as u32,
+                            t: h.t,
+                            b: h.b,
+                        });
+                        traverse_ray.tmax = t;
+                    }
                 }
-                _ => f32::INFINITY,
-            },
+            }
         );
         best.map(|h| Hit {
             prim: self.order[h.prim as usize],
@@ -204,15 +261,72 @@ impl Bvh {
         let Some(cwbvh) = self.cwbvh.as_ref() else {
             return false;
         };
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where the CPU has AVX2.
+            return unsafe { self.occluded_avx2(cwbvh, origin, dir, t_max, accept) };
+        }
+        self.occluded_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
+            node.intersect_ray(ray, oct)
+        })
+    }
+
+    /// [`occluded_with`](Self::occluded_with) compiled for AVX2, with the 8-wide node test.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn occluded_avx2(
+        &self,
+        cwbvh: &CwBvh,
+        origin: Vec3A,
+        dir: Vec3A,
+        t_max: f32,
+        accept: impl Fn(u32, [f32; 3]) -> bool,
+    ) -> bool {
+        self.occluded_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
+            // SAFETY: this runs only inside an AVX2 function.
+            unsafe { wide::intersect_avx2(node, ray, oct) }
+        })
+    }
+
+    /// obvhs's any-hit traversal (its `ray_traverse_miss`, step for step, negated) with the
+    /// node test `node_test` and our watertight triangle test.
+    #[inline(always)]
+    fn occluded_with(
+        &self,
+        cwbvh: &CwBvh,
+        origin: Vec3A,
+        dir: Vec3A,
+        t_max: f32,
+        accept: impl Fn(u32, [f32; 3]) -> bool,
+        node_test: impl Fn(&CwBvhNode, &Ray, u32) -> u32,
+    ) -> bool {
         let ray = PreparedRay::new(origin, dir);
         let k = self.k;
-        let inv_k = self.inv_k;
-        !cwbvh.ray_traverse_miss(self.obvhs_ray(origin, dir, t_max), |r, id| {
-            match self.tris[id].intersect(&ray, r.tmax * k) {
-                Some(h) if accept(self.order[id], h.b) => h.t * inv_k,
-                _ => f32::INFINITY,
-            }
-        })
+        let traverse_ray = self.obvhs_ray(origin, dir, t_max);
+        let mut state = cwbvh.new_traversal(traverse_ray.direction);
+        let mut node;
+        let mut occluded = false;
+        'outer: {
+            obvhs::traverse!(
+                cwbvh,
+                node,
+                state,
+                node_test(node, &traverse_ray, state.oct_inv4),
+                {
+                    let id = state.primitive_id as usize;
+                    if let Some(h) = self.tris[id].intersect(&ray, traverse_ray.tmax * k)
+                        && accept(self.order[id], h.b)
+                    {
+                        occluded = true;
+                        break 'outer;
+                    }
+                }
+            );
+        }
+        occluded
     }
 }
 
