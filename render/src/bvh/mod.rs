@@ -16,14 +16,15 @@ use glam::{UVec2, Vec3A};
 use obvhs::{
     BvhBuildParams,
     aabb::Aabb,
-    bvh2::reinsertion::ReinsertionOptimizer,
-    cwbvh::{CwBvh, builder::build_cwbvh_from_tris, bvh2_to_cwbvh::bvh2_to_cwbvh, node::CwBvhNode},
-    ploc::PlocBuilder,
+    bvh2::{Bvh2, node::Bvh2Node, reinsertion::ReinsertionOptimizer},
+    cwbvh::{CwBvh, builder::build_cwbvh_from_tris, node::CwBvhNode},
+    ploc::{PlocBuilder, PlocSearchDistance},
     ray::Ray,
 };
 
 use crate::geometry::{PreparedRay, Triangle, TriangleSoa};
 
+mod collapse;
 mod wide;
 
 /// Which obvhs build preset to use (the benchmark compares them).
@@ -332,8 +333,8 @@ impl Bvh {
 
 /// obvhs's CWBVH over `count` triangles, `vertices(t)` giving triangle `t`'s corners: its
 /// `build_cwbvh_from_tris` for the presets that split triangles (those need the triangles
-/// themselves), else the same steps from the triangles' boxes alone, each structure dropped as
-/// soon as the next step no longer needs it.
+/// themselves), else the same steps with less memory: obvhs's PLOC from leaves we fill from the
+/// mesh (no list of boxes beside them), its reinsertion, and [`collapse`]'s lean conversion.
 fn build_cwbvh(count: usize, vertices: impl Fn(usize) -> [Vec3A; 3], preset: BvhPreset) -> CwBvh {
     let params = preset.params();
     if params.pre_split {
@@ -345,19 +346,46 @@ fn build_cwbvh(count: usize, vertices: impl Fn(usize) -> [Vec3A; 3], preset: Bvh
             .collect();
         return build_cwbvh_from_tris(&tris, params, &mut Duration::default());
     }
-    let boxes: Vec<Aabb> = (0..count)
-        .map(|t| Aabb::from_points(&vertices(t)))
-        .collect();
-    let mut bvh2 = PlocBuilder::with_capacity(count).build(
-        params.ploc_search_distance,
-        &boxes,
-        (0..count as u32).collect(),
-        params.sort_precision,
-        params.search_depth_threshold,
-    );
-    drop(boxes);
+    let mut bvh2 = ploc(count, |t| Aabb::from_points(&vertices(t)), &params);
     ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
-    bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false)
+    collapse::bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3))
+}
+
+/// obvhs's `PlocBuilder::build` over the boxes `aabb(0..count)`, which it would read from a
+/// slice: the same leaves and scene box, made here straight into its leaf array.
+fn ploc(count: usize, aabb: impl Fn(usize) -> Aabb, params: &BvhBuildParams) -> Bvh2 {
+    let mut builder = PlocBuilder::with_capacity(count);
+    let mut bvh2 = Bvh2::zeroed(count);
+    bvh2.reset_for_reuse(count, Some((0..count as u32).collect()));
+    let mut total = Aabb::empty();
+    for (t, leaf) in builder.current_nodes.iter_mut().enumerate() {
+        let b = aabb(t);
+        total.extend(b.min);
+        total.extend(b.max);
+        *leaf = Bvh2Node::new(b, 1, t as u32);
+    }
+    let (precision, depth) = (params.sort_precision, params.search_depth_threshold);
+    match params.ploc_search_distance {
+        PlocSearchDistance::Minimum => {
+            builder.build_ploc_from_leaves::<1, false>(&mut bvh2, total, precision, depth)
+        }
+        PlocSearchDistance::VeryLow => {
+            builder.build_ploc_from_leaves::<2, false>(&mut bvh2, total, precision, depth)
+        }
+        PlocSearchDistance::Low => {
+            builder.build_ploc_from_leaves::<6, false>(&mut bvh2, total, precision, depth)
+        }
+        PlocSearchDistance::Medium => {
+            builder.build_ploc_from_leaves::<14, false>(&mut bvh2, total, precision, depth)
+        }
+        PlocSearchDistance::High => {
+            builder.build_ploc_from_leaves::<24, false>(&mut bvh2, total, precision, depth)
+        }
+        PlocSearchDistance::VeryHigh => {
+            builder.build_ploc_from_leaves::<32, false>(&mut bvh2, total, precision, depth)
+        }
+    }
+    bvh2
 }
 
 /// Brute force over every triangle: the reference the BVH is tested against.
@@ -488,5 +516,41 @@ mod tests {
         let bvh = Bvh::build(&[], BvhPreset::Fast);
         assert!(bvh.closest(Vec3A::ZERO, Vec3A::X, f32::INFINITY).is_none());
         assert!(!bvh.occluded(Vec3A::ZERO, Vec3A::X, f32::INFINITY));
+    }
+
+    /// The CWBVH built from the mesh is the one obvhs builds from the same triangles, node for
+    /// node, for each preset (PLOC from leaves we fill, and our collapse, change no node).
+    #[test]
+    fn the_mesh_build_is_obvhs_build_node_for_node() {
+        let mut rng = Lcg(5);
+        let mut tris = random_soup(&mut rng, 2500, 1.0, Vec3A::ZERO);
+        // Walls and floors: flat boxes.
+        for i in 0..1500 {
+            let (x, z) = ((i % 50) as f32, (i / 50) as f32);
+            tris.push(Triangle::new(
+                vec3a(x, 0.0, z),
+                vec3a(x + 1.0, 0.0, z),
+                vec3a(x, 0.0, z + 1.0),
+            ));
+        }
+        for preset in [BvhPreset::Fast, BvhPreset::Medium] {
+            let obvhs_tris: Vec<obvhs::triangle::Triangle> = tris
+                .iter()
+                .map(|t| obvhs::triangle::Triangle {
+                    v0: t.p[0],
+                    v1: t.p[1],
+                    v2: t.p[2],
+                })
+                .collect();
+            let theirs =
+                build_cwbvh_from_tris(&obvhs_tris, preset.params(), &mut Duration::default());
+            let ours = build_cwbvh(tris.len(), |t| tris[t].p, preset);
+            assert!(ours.nodes.len() > 100, "{}", ours.nodes.len());
+            assert!(ours.nodes == theirs.nodes, "{preset:?}: the nodes differ");
+            assert_eq!(
+                ours.primitive_indices, theirs.primitive_indices,
+                "{preset:?}"
+            );
+        }
     }
 }
