@@ -147,15 +147,19 @@ fn read_file(dir: &Path, rel: &str, referenced_by: &str) -> Result<Vec<u8>, Scen
     std::fs::read(&real).map_err(cannot)
 }
 
-/// The `mtllib` names an OBJ file asks for (a line may name several). Scans the bytes: only
-/// the lines that are `mtllib` statements are read as text.
+/// The `mtllib` names an OBJ file asks for (a line may name several).
 pub(crate) fn mtllibs(obj: &[u8]) -> Vec<String> {
-    obj.split(|&b| b == b'\n')
-        .filter_map(|l| l.trim_ascii_start().strip_prefix(b"mtllib"))
-        .filter(|rest| rest.first().is_some_and(u8::is_ascii_whitespace))
+    // UTF-8 (checked quickly) is split into lines by the fast search; other bytes are read
+    // lossily, as the OBJ reader will refuse them anyway.
+    let text = match std::str::from_utf8(obj) {
+        Ok(text) => std::borrow::Cow::Borrowed(text),
+        Err(_) => String::from_utf8_lossy(obj),
+    };
+    text.lines()
+        .filter_map(|l| l.trim_ascii_start().strip_prefix("mtllib"))
+        .filter(|rest| rest.starts_with(|c: char| c.is_ascii_whitespace()))
         .flat_map(|rest| {
-            String::from_utf8_lossy(rest)
-                .split_whitespace()
+            rest.split_ascii_whitespace()
                 .map(str::to_string)
                 .collect::<Vec<_>>()
         })

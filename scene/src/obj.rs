@@ -48,6 +48,25 @@ fn resolve(word: &str, count: usize, what: &str) -> Result<u32, String> {
     Ok(if k > 0 { k - 1 } else { n + k } as u32)
 }
 
+/// The `/`-separated parts of a face corner (`v`, `v/vt`, `v//vn`, `v/vt/vn`): `str::split`
+/// by bytes, without its general pattern search (faces are most of a big OBJ).
+fn slash_separated(word: &str) -> impl Iterator<Item = &str> {
+    let mut rest = Some(word);
+    std::iter::from_fn(move || {
+        let w = rest?;
+        match w.bytes().position(|b| b == b'/') {
+            Some(i) => {
+                rest = Some(&w[i + 1..]);
+                Some(&w[..i])
+            }
+            None => {
+                rest = None;
+                Some(w)
+            }
+        }
+    })
+}
+
 fn finite(word: Option<&str>, axis: &str, what: &str) -> Result<f32, String> {
     let w = word.ok_or_else(|| format!("{what} has no {axis} coordinate"))?;
     let v: f32 = w
@@ -111,7 +130,7 @@ pub(crate) fn read(
             "f" => {
                 corners.clear();
                 for w in words {
-                    let mut parts = w.split('/');
+                    let mut parts = slash_separated(w);
                     let v = resolve(
                         parts.next().unwrap_or(""),
                         mesh.positions.len() - v0,
@@ -225,6 +244,19 @@ mod tests {
         let named = |n: &str| (n == "red").then_some(7);
         let counts = read("a.obj", text, &named, &mut || 0, &mut mesh)?;
         Ok((mesh, counts))
+    }
+
+    #[test]
+    fn corners_split_at_slashes_as_str_split_does() {
+        for w in [
+            "1", "1/2", "1//3", "1/2/3", "-1/-2/-3", "/", "//", "1/", "", "a/b/c/d",
+        ] {
+            assert_eq!(
+                slash_separated(w).collect::<Vec<_>>(),
+                w.split('/').collect::<Vec<_>>(),
+                "{w:?}"
+            );
+        }
     }
 
     #[test]

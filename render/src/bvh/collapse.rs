@@ -94,19 +94,32 @@ struct Collapser<'a> {
 }
 
 impl Collapser<'_> {
-    /// Entry `i` of binary node `node`'s row; a leaf's is computed as obvhs stores it.
+    /// Binary node `node`'s 7 entries; a leaf's, which obvhs stores, are computed: all "leaf",
+    /// at its SAH cost.
     #[inline]
-    fn decision(&self, node: usize, i: usize) -> Decision {
+    fn row(&self, node: usize) -> [Decision; 7] {
         match self.rows[node] {
             NO_ROW => {
                 let n = &self.bvh2.nodes[node];
-                Decision {
+                [Decision {
                     cost: n.aabb().half_area() * (n.prim_count as f32) * PRIM_COST,
                     kind: DecisionKind::Leaf,
                     ..Decision::default()
-                }
+                }; 7]
             }
-            row => self.decisions[row as usize * 7 + i],
+            row => {
+                let at = row as usize * 7;
+                std::array::from_fn(|i| self.decisions[at + i])
+            }
+        }
+    }
+
+    /// The kind of entry `i` of binary node `node`'s row.
+    #[inline]
+    fn kind(&self, node: usize, i: usize) -> DecisionKind {
+        match self.rows[node] {
+            NO_ROW => DecisionKind::Leaf,
+            row => self.decisions[row as usize * 7 + i].kind,
         }
     }
 
@@ -153,7 +166,7 @@ impl Collapser<'_> {
             node.child_max_y[i] = child_max.y as u8;
             node.child_max_z[i] = child_max.z as u8;
 
-            match self.decision(child_index as usize, 0).kind {
+            match self.kind(child_index as usize, 0) {
                 DecisionKind::Leaf => {
                     let primitive_count = self.count_primitives(child_index as usize);
                     // The three highest bits: the primitive count in unary.
@@ -214,8 +227,7 @@ impl Collapser<'_> {
         let num_primitives = self.calculate_cost(first_index, max_prims_per_leaf)
             + self.calculate_cost(first_index + 1, max_prims_per_leaf);
         let row = self.rows[node_index] as usize * 7;
-        let left: [Decision; 7] = std::array::from_fn(|k| self.decision(first_index, k));
-        let right: [Decision; 7] = std::array::from_fn(|k| self.decision(first_index + 1, k));
+        let (left, right) = (self.row(first_index), self.row(first_index + 1));
 
         // i = 0 (i = 1 in the paper): a leaf, or an internal node distributing 7 slots.
         {
@@ -289,12 +301,12 @@ impl Collapser<'_> {
             *child_count += 1;
             return;
         }
-        let decision = self.decision(node_index, i);
+        let decision = self.decisions[self.rows[node_index] as usize * 7 + i];
         for (child, slots) in [
             (node.first_index, decision.distribute_left),
             (node.first_index + 1, decision.distribute_right),
         ] {
-            if self.decision(child as usize, slots as usize).kind == DecisionKind::Distribute {
+            if self.kind(child as usize, slots as usize) == DecisionKind::Distribute {
                 self.get_children(child as usize, children, child_count, slots as usize);
             } else {
                 children[*child_count as usize] = child;
