@@ -5,6 +5,7 @@
 use std::collections::HashMap;
 
 use glam::Vec3A;
+use rayon::prelude::*;
 use tessera_job::{Bundle, RenderSettings};
 use tessera_scene::{Mesh, SceneDescription, SceneError};
 
@@ -119,6 +120,7 @@ impl Scene {
             Triangle::new(a, b, c)
         };
         let normals: Vec<Vec3A> = (0..mesh.triangles.len())
+            .into_par_iter()
             .map(|t| {
                 triangle(t)
                     .normal()

@@ -21,6 +21,7 @@ use obvhs::{
     ploc::{PlocBuilder, PlocSearchDistance},
     ray::Ray,
 };
+use rayon::prelude::*;
 
 use crate::geometry::{PreparedRay, Triangle, TriangleSoa};
 
@@ -116,8 +117,9 @@ impl Bvh {
         let mut cwbvh = build_cwbvh(triangles.len(), |t| vertices(&triangles[t]), preset);
         // Traversal hands out leaf slots, never `primitive_indices`: it is our `order`.
         let order = std::mem::take(&mut cwbvh.primitive_indices);
+        // Gathered on all cores (a collect keeps the order).
         let tris = order
-            .iter()
+            .par_iter()
             .map(|&i| {
                 let [a, b, c] = vertices(&triangles[i as usize]);
                 TriangleSoa::from(&Triangle::new(a, b, c))
