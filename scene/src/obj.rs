@@ -34,11 +34,60 @@ struct Corner {
     vn: u32,
 }
 
+/// A corner's indices as written (1-based, or negative for relative), [`ABSENT`] where not
+/// given. An index that does not fit is refused while reading (it could not be in range).
+#[derive(Clone, Copy)]
+struct RawCorner {
+    v: i32,
+    vt: i32,
+    vn: i32,
+}
+
+const ABSENT: i32 = i32::MIN;
+
+/// A face as read: its line in the chunk, its corners in the chunk's corner list, and how many
+/// positions, texture coordinates and normals the chunk had defined before it.
+struct RawFace {
+    line: u32,
+    first_corner: u32,
+    corners: u32,
+    defined: [u32; 3],
+    /// Reading it failed (the chunk's error): its corners read so far are only checked.
+    failed: bool,
+}
+
+/// Why reading a chunk stopped: a message of its own, or an index out of range, which names
+/// how many elements the whole file had defined before it (known once earlier chunks are).
+enum ChunkError {
+    Message(String),
+    Index {
+        what: &'static str,
+        k: i64,
+        /// Elements of that kind the chunk had defined before the line.
+        defined: usize,
+        kind: usize,
+    },
+}
+
+/// What one run of whole lines of an OBJ says, read independently of the lines before it.
+#[derive(Default)]
+struct Chunk<'a> {
+    lines: usize,
+    positions: Vec<Vec3A>,
+    uvs: Vec<[f32; 2]>,
+    normals: Vec<Vec3A>,
+    faces: Vec<RawFace>,
+    corners: Vec<RawCorner>,
+    /// `usemtl` statements: (faces read before it, name, line).
+    usemtl: Vec<(usize, &'a str, usize)>,
+    /// Statements not modelled, by keyword: (count, first line).
+    unsupported: HashMap<&'a str, (usize, usize)>,
+    /// The first error, at its line; nothing after it was read.
+    error: Option<(usize, ChunkError)>,
+}
+
 /// Resolve a 1-based or negative (relative) OBJ index against `count` elements defined so far.
-fn resolve(word: &str, count: usize, what: &str) -> Result<u32, String> {
-    let k: i64 = word
-        .parse()
-        .map_err(|_| format!("face {what} {word:?} is not an index"))?;
+fn resolve(k: i64, count: usize, what: &str) -> Result<u32, String> {
     let n = count as i64;
     if k == 0 || k > n || k < -n {
         return Err(format!(
@@ -78,8 +127,164 @@ fn finite(word: Option<&str>, axis: &str, what: &str) -> Result<f32, String> {
     Ok(v)
 }
 
+const WHAT: [&str; 3] = ["vertex", "texture coordinate", "normal"];
+
+/// One index of a face corner as written (`kind`: 0 position, 1 texture coordinate, 2 normal;
+/// only a position is required), `defined` the chunk's counts so far.
+fn raw_index(
+    part: Option<&str>,
+    kind: usize,
+    required: bool,
+    defined: &[usize; 3],
+) -> Result<i32, ChunkError> {
+    let p = part.unwrap_or("");
+    if p.is_empty() && !required {
+        return Ok(ABSENT);
+    }
+    let what = WHAT[kind];
+    let k: i64 = p
+        .parse()
+        .map_err(|_| ChunkError::Message(format!("face {what} {p:?} is not an index")))?;
+    match i32::try_from(k) {
+        Ok(k) if k != ABSENT => Ok(k),
+        _ => Err(ChunkError::Index {
+            what,
+            k,
+            defined: defined[kind],
+            kind,
+        }),
+    }
+}
+
+impl<'a> Chunk<'a> {
+    /// Read the whole lines of `text`, stopping at the first error.
+    fn read(text: &'a str) -> Chunk<'a> {
+        let mut c = Chunk::default();
+        for (i, raw) in text.lines().enumerate() {
+            c.lines = i + 1;
+            if let Err(e) = c.statement(raw.trim_ascii(), i + 1) {
+                c.error = Some((i + 1, e));
+                break;
+            }
+        }
+        c
+    }
+
+    fn statement(&mut self, line: &'a str, n: usize) -> Result<(), ChunkError> {
+        let mut words = line.split_ascii_whitespace();
+        let Some(key) = words.next() else {
+            return Ok(());
+        };
+        let msg = ChunkError::Message;
+        match key {
+            "v" => {
+                let x = finite(words.next(), "x", "vertex").map_err(msg)?;
+                let y = finite(words.next(), "y", "vertex").map_err(msg)?;
+                let z = finite(words.next(), "z", "vertex").map_err(msg)?;
+                self.positions.push(Vec3A::new(x, y, z));
+            }
+            "vt" => {
+                let u = finite(words.next(), "u", "texture coordinate").map_err(msg)?;
+                let v = match words.next() {
+                    Some(w) => finite(Some(w), "v", "texture coordinate").map_err(msg)?,
+                    None => 0.0,
+                };
+                self.uvs.push([u, v]);
+            }
+            "vn" => {
+                let x = finite(words.next(), "x", "normal").map_err(msg)?;
+                let y = finite(words.next(), "y", "normal").map_err(msg)?;
+                let z = finite(words.next(), "z", "normal").map_err(msg)?;
+                let nrm = Vec3A::new(x, y, z);
+                let len = nrm.length();
+                // A zero normal is kept as zero: faces using it shade with the geometric one.
+                self.normals.push(if len > 0.0 && len.is_finite() {
+                    nrm / len
+                } else {
+                    Vec3A::ZERO
+                });
+            }
+            "f" => {
+                let defined = [self.positions.len(), self.uvs.len(), self.normals.len()];
+                let first_corner = self.corners.len();
+                let mut failed = None;
+                for w in words {
+                    let mut parts = slash_separated(w);
+                    let mut c = RawCorner {
+                        v: ABSENT,
+                        vt: ABSENT,
+                        vn: ABSENT,
+                    };
+                    let read = (|| {
+                        c.v = raw_index(parts.next(), 0, true, &defined)?;
+                        c.vt = raw_index(parts.next(), 1, false, &defined)?;
+                        c.vn = raw_index(parts.next(), 2, false, &defined)?;
+                        Ok(())
+                    })();
+                    // Kept even if it failed part-way: the indices before the failure are
+                    // checked first, as reading in order would.
+                    self.corners.push(c);
+                    if let Err(e) = read {
+                        failed = Some(e);
+                        break;
+                    }
+                }
+                let corners = self.corners.len() - first_corner;
+                if failed.is_none() && corners < 3 {
+                    failed = Some(msg(format!(
+                        "a face needs at least 3 vertices, this one has {corners}"
+                    )));
+                }
+                self.faces.push(RawFace {
+                    line: n as u32,
+                    first_corner: first_corner as u32,
+                    corners: corners as u32,
+                    defined: defined.map(|d| d as u32),
+                    failed: failed.is_some(),
+                });
+                if let Some(e) = failed {
+                    return Err(e);
+                }
+            }
+            "usemtl" => {
+                let name = line["usemtl".len()..].trim_ascii();
+                self.usemtl.push((self.faces.len(), name, n));
+            }
+            "mtllib" | "o" | "g" | "s" | "l" | "p" => {}
+            k if k.starts_with('#') => {}
+            k => {
+                let e = self.unsupported.entry(k).or_insert((0, n));
+                e.0 += 1;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `text` cut into at most `pieces` runs of whole lines, each but the last ending after a `\n`.
+fn whole_lines(text: &str, pieces: usize) -> Vec<&str> {
+    let mut out = Vec::with_capacity(pieces);
+    let mut start = 0;
+    for i in 1..pieces {
+        let at = (text.len() * i / pieces).max(start);
+        let Some(nl) = text.as_bytes()[at..].iter().position(|&b| b == b'\n') else {
+            break;
+        };
+        let end = at + nl + 1;
+        out.push(&text[start..end]);
+        start = end;
+    }
+    out.push(&text[start..]);
+    out
+}
+
+/// An OBJ under this size is read on one thread.
+const PARALLEL_FROM_BYTES: usize = 4 << 20;
+
 /// Read the OBJ text of `file` into `mesh`. `material` maps a `usemtl` name to a material
-/// index; faces with no (known) material get `default_material()`.
+/// index; faces with no (known) material get `default_material()`. A big file is read on all
+/// cores in runs of whole lines, then put together in order: the mesh, the counts and the
+/// first error are those of reading it line by line.
 pub(crate) fn read(
     file: &str,
     text: &str,
@@ -87,139 +292,192 @@ pub(crate) fn read(
     default_material: &mut dyn FnMut() -> u32,
     mesh: &mut Mesh,
 ) -> Result<ObjCounts, SceneError> {
+    let pieces = if text.len() < PARALLEL_FROM_BYTES {
+        1
+    } else {
+        std::thread::available_parallelism().map_or(1, |n| n.get().min(16))
+    };
+    read_in(file, text, pieces, material, default_material, mesh)
+}
+
+/// [`read`] in `pieces` runs of whole lines, each on its own thread.
+fn read_in(
+    file: &str,
+    text: &str,
+    pieces: usize,
+    material: &dyn Fn(&str) -> Option<u32>,
+    default_material: &mut dyn FnMut() -> u32,
+    mesh: &mut Mesh,
+) -> Result<ObjCounts, SceneError> {
+    let runs = whole_lines(text, pieces);
+    let chunks: Vec<Chunk> = if runs.len() == 1 {
+        vec![Chunk::read(runs[0])]
+    } else {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = runs[1..]
+                .iter()
+                .map(|run| s.spawn(move || Chunk::read(run)))
+                .collect();
+            let mut chunks = vec![Chunk::read(runs[0])];
+            chunks.extend(
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("reading an OBJ run panicked")),
+            );
+            chunks
+        })
+    };
+
     let mut counts = ObjCounts::default();
     // This file's elements are appended after those of earlier files.
-    let (v0, vt0, vn0) = (mesh.positions.len(), mesh.uvs.len(), mesh.normals.len());
+    let base = [mesh.positions.len(), mesh.uvs.len(), mesh.normals.len()];
     let mut current: Option<u32> = None;
-    let mut unsupported: HashMap<String, (usize, usize)> = HashMap::new();
+    let mut unsupported: HashMap<&str, (usize, usize)> = HashMap::new();
     let mut corners: Vec<Corner> = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
-        let n = i + 1;
-        let line = raw.trim_ascii();
-        let mut words = line.split_ascii_whitespace();
-        let Some(key) = words.next() else { continue };
-        let at = |m: String| SceneError::at(file, n, m);
-        match key {
-            "v" => {
-                let x = finite(words.next(), "x", "vertex").map_err(at)?;
-                let y = finite(words.next(), "y", "vertex").map_err(at)?;
-                let z = finite(words.next(), "z", "vertex").map_err(at)?;
-                mesh.positions.push(Vec3A::new(x, y, z));
+    let mut first_line = 0;
+    for chunk in chunks {
+        let at = |line: usize, m: String| SceneError::at(file, first_line + line, m);
+        // Elements of this file defined before the chunk.
+        let before = [
+            mesh.positions.len() - base[0],
+            mesh.uvs.len() - base[1],
+            mesh.normals.len() - base[2],
+        ];
+        mesh.positions.extend_from_slice(&chunk.positions);
+        mesh.uvs.extend_from_slice(&chunk.uvs);
+        mesh.normals.extend_from_slice(&chunk.normals);
+        let mut usemtl = chunk.usemtl.iter().peekable();
+        for (f, face) in chunk.faces.iter().enumerate() {
+            while let Some((_, name, line)) = usemtl.next_if(|u| u.0 <= f) {
+                current = Some(use_material(
+                    name,
+                    first_line + line,
+                    material,
+                    default_material,
+                    &mut counts,
+                ));
             }
-            "vt" => {
-                let u = finite(words.next(), "u", "texture coordinate").map_err(at)?;
-                let v = match words.next() {
-                    Some(w) => finite(Some(w), "v", "texture coordinate").map_err(at)?,
-                    None => 0.0,
-                };
-                mesh.uvs.push([u, v]);
-            }
-            "vn" => {
-                let x = finite(words.next(), "x", "normal").map_err(at)?;
-                let y = finite(words.next(), "y", "normal").map_err(at)?;
-                let z = finite(words.next(), "z", "normal").map_err(at)?;
-                let nrm = Vec3A::new(x, y, z);
-                let len = nrm.length();
-                // A zero normal is kept as zero: faces using it shade with the geometric one.
-                mesh.normals.push(if len > 0.0 && len.is_finite() {
-                    nrm / len
-                } else {
-                    Vec3A::ZERO
+            let line = face.line as usize;
+            let defined = |kind: usize| before[kind] + face.defined[kind] as usize;
+            let index = |kind: usize, k: i32| -> Result<u32, SceneError> {
+                if k == ABSENT {
+                    return Ok(NO_INDEX);
+                }
+                resolve(k as i64, defined(kind), WHAT[kind])
+                    .map(|i| i + base[kind] as u32)
+                    .map_err(|m| at(line, m))
+            };
+            corners.clear();
+            let first = face.first_corner as usize;
+            for c in &chunk.corners[first..first + face.corners as usize] {
+                corners.push(Corner {
+                    v: index(0, c.v)?,
+                    vt: index(1, c.vt)?,
+                    vn: index(2, c.vn)?,
                 });
             }
-            "f" => {
-                corners.clear();
-                for w in words {
-                    let mut parts = slash_separated(w);
-                    let v = resolve(
-                        parts.next().unwrap_or(""),
-                        mesh.positions.len() - v0,
-                        "vertex",
-                    )
-                    .map_err(at)?
-                        + v0 as u32;
-                    let vt = match parts.next() {
-                        Some(p) if !p.is_empty() => {
-                            resolve(p, mesh.uvs.len() - vt0, "texture coordinate").map_err(at)?
-                                + vt0 as u32
-                        }
-                        _ => NO_INDEX,
-                    };
-                    let vn = match parts.next() {
-                        Some(p) if !p.is_empty() => {
-                            resolve(p, mesh.normals.len() - vn0, "normal").map_err(at)? + vn0 as u32
-                        }
-                        _ => NO_INDEX,
-                    };
-                    corners.push(Corner { v, vt, vn });
-                }
-                if corners.len() < 3 {
-                    return Err(at(format!(
-                        "a face needs at least 3 vertices, this one has {}",
-                        corners.len()
-                    )));
-                }
-                let id = match current {
-                    Some(id) => id,
-                    None => {
-                        counts.without_material += 1;
-                        default_material()
-                    }
-                };
-                let all_uvs = corners.iter().all(|c| c.vt != NO_INDEX);
-                let any_uvs = corners.iter().any(|c| c.vt != NO_INDEX);
-                let all_normals = corners.iter().all(|c| c.vn != NO_INDEX);
-                let any_normals = corners.iter().any(|c| c.vn != NO_INDEX);
-                counts.partial_uvs += (any_uvs && !all_uvs) as usize;
-                counts.partial_normals += (any_normals && !all_normals) as usize;
-                for k in 1..corners.len() - 1 {
-                    let tri = [corners[0], corners[k], corners[k + 1]];
-                    let t = tri.map(|c| c.v);
-                    if is_degenerate(t.map(|i| mesh.positions[i as usize])) {
-                        counts.degenerate += 1;
-                        continue;
-                    }
-                    mesh.triangles.push(t);
-                    mesh.material_of.push(id);
-                    push_corner_indices(
-                        &mut mesh.uv_triangles,
-                        mesh.triangles.len(),
-                        all_uvs.then(|| tri.map(|c| c.vt)),
-                    );
-                    push_corner_indices(
-                        &mut mesh.normal_triangles,
-                        mesh.triangles.len(),
-                        all_normals.then(|| tri.map(|c| c.vn)),
-                    );
-                }
+            if face.failed {
+                break;
             }
-            "usemtl" => {
-                let name = line["usemtl".len()..].trim_ascii();
-                current = Some(match material(name) {
-                    Some(id) => id,
-                    None => {
-                        if !counts.unknown_materials.iter().any(|(m, _)| m == name) {
-                            counts.unknown_materials.push((name.to_string(), n));
-                        }
-                        default_material()
-                    }
-                });
-            }
-            "mtllib" | "o" | "g" | "s" | "l" | "p" => {}
-            k if k.starts_with('#') => {}
-            k => {
-                let e = unsupported.entry(k.to_string()).or_insert((0, n));
-                e.0 += 1;
-            }
+            let id = match current {
+                Some(id) => id,
+                None => {
+                    counts.without_material += 1;
+                    default_material()
+                }
+            };
+            add_face(&corners, id, mesh, &mut counts);
         }
+        for (_, name, line) in usemtl {
+            current = Some(use_material(
+                name,
+                first_line + line,
+                material,
+                default_material,
+                &mut counts,
+            ));
+        }
+        for (key, (count, line)) in chunk.unsupported {
+            let e = unsupported.entry(key).or_insert((0, first_line + line));
+            e.0 += count;
+        }
+        if let Some((line, e)) = chunk.error {
+            return Err(at(
+                line,
+                match e {
+                    ChunkError::Message(m) => m,
+                    ChunkError::Index {
+                        what,
+                        k,
+                        defined,
+                        kind,
+                    } => {
+                        let n = (before[kind] + defined) as i64;
+                        format!("face refers to {what} {k}, but {n} {what}s are defined before it")
+                    }
+                },
+            ));
+        }
+        first_line += chunk.lines;
     }
     let mut unsupported: Vec<(String, usize, usize)> = unsupported
         .into_iter()
-        .map(|(k, (count, line))| (k, count, line))
+        .map(|(k, (count, line))| (k.to_string(), count, line))
         .collect();
     unsupported.sort_by_key(|u| u.2);
     counts.unsupported = unsupported;
     Ok(counts)
+}
+
+/// The material a `usemtl name` at `line` switches to: its own, or (unknown, and counted) the
+/// default.
+fn use_material(
+    name: &str,
+    line: usize,
+    material: &dyn Fn(&str) -> Option<u32>,
+    default_material: &mut dyn FnMut() -> u32,
+    counts: &mut ObjCounts,
+) -> u32 {
+    match material(name) {
+        Some(id) => id,
+        None => {
+            if !counts.unknown_materials.iter().any(|(m, _)| m == name) {
+                counts.unknown_materials.push((name.to_string(), line));
+            }
+            default_material()
+        }
+    }
+}
+
+/// A face's triangles (a fan), their material and their corners' texture coordinates and
+/// normals (only if all corners give them), appended to `mesh`; degenerate ones dropped.
+fn add_face(corners: &[Corner], id: u32, mesh: &mut Mesh, counts: &mut ObjCounts) {
+    let all_uvs = corners.iter().all(|c| c.vt != NO_INDEX);
+    let any_uvs = corners.iter().any(|c| c.vt != NO_INDEX);
+    let all_normals = corners.iter().all(|c| c.vn != NO_INDEX);
+    let any_normals = corners.iter().any(|c| c.vn != NO_INDEX);
+    counts.partial_uvs += (any_uvs && !all_uvs) as usize;
+    counts.partial_normals += (any_normals && !all_normals) as usize;
+    for k in 1..corners.len() - 1 {
+        let tri = [corners[0], corners[k], corners[k + 1]];
+        let t = tri.map(|c| c.v);
+        if is_degenerate(t.map(|i| mesh.positions[i as usize])) {
+            counts.degenerate += 1;
+            continue;
+        }
+        mesh.triangles.push(t);
+        mesh.material_of.push(id);
+        push_corner_indices(
+            &mut mesh.uv_triangles,
+            mesh.triangles.len(),
+            all_uvs.then(|| tri.map(|c| c.vt)),
+        );
+        push_corner_indices(
+            &mut mesh.normal_triangles,
+            mesh.triangles.len(),
+            all_normals.then(|| tri.map(|c| c.vn)),
+        );
+    }
 }
 
 /// Keep a per-triangle index list in step with the triangles: `None` adds a "none" entry
@@ -244,6 +502,83 @@ mod tests {
         let named = |n: &str| (n == "red").then_some(7);
         let counts = read("a.obj", text, &named, &mut || 0, &mut mesh)?;
         Ok((mesh, counts))
+    }
+
+    /// `read_in` in `pieces` runs: the mesh, the counts (as printed) or the error.
+    fn read_pieces(text: &str, pieces: usize) -> Result<(Mesh, String), SceneError> {
+        // Something of an earlier file in the mesh: indices are offset past it.
+        let mut mesh = Mesh {
+            positions: vec![Vec3A::X; 2],
+            uvs: vec![[0.5, 0.5]],
+            ..Mesh::default()
+        };
+        let named = |n: &str| (n == "red").then_some(7).or((n == "blue").then_some(3));
+        let mut defaults = 0;
+        let counts = read_in(
+            "a.obj",
+            text,
+            pieces,
+            &named,
+            &mut || {
+                defaults += 1;
+                0
+            },
+            &mut mesh,
+        )?;
+        Ok((mesh, format!("{counts:?} defaults {defaults}")))
+    }
+
+    /// Read in runs of whole lines on many threads, an OBJ gives what reading it line by line
+    /// does: the same mesh and counts, or the same first error (message and line), wherever
+    /// the runs are cut — including errors whose message counts what earlier runs defined.
+    #[test]
+    fn reading_in_runs_is_reading_line_by_line() {
+        let mut good = String::from("# a test\r\nmtllib x.mtl\n");
+        for i in 0..60 {
+            let (x, z) = ((i % 8) as f32, (i / 8) as f32);
+            good += &format!(
+                "v {x} 0 {z}\nv {} 0 {z}\nv {x} 1 {}\nvt 0 {i}\nvn 0 1 0\n",
+                x + 1.0,
+                z + 1.0
+            );
+            good += match i % 6 {
+                0 => "usemtl red\nf -3 -2 -1\n",
+                1 => "f -3/-1 -2/-1 -1/-1\nusemtl green\n",
+                2 => "f -3//-1 -2//-1 -1//-1 -3//-1\nbevel on\n",
+                3 => "usemtl blue\r\nf -3/-1/-1 -2/-1/-1 -1/-1/-1\nf -3 -3 -2\n",
+                4 => "f -3/1 -2 -1\ncstype bspline\n",
+                _ => "g part\ns 1\nf 3 4 5 6\n",
+            };
+        }
+        good += "f 1 2 3\n";
+        let mut texts = vec![good.clone()];
+        for bad in [
+            "v 1 nan 0\n",
+            "f 1 2 999\n",
+            "f 1 x 2\n",
+            "f 99999 x 2\n",
+            "f 1 2\n",
+            "f 1/99999999999 2 3\n",
+            "f 0 1 2\n",
+            "f -9999 1 2\n",
+            "f 1/1/1 2/1/9999 3\n",
+            "vt 0 x\n",
+        ] {
+            // The error near the start, in the middle and at the end.
+            for at in [10, good.len() / 2, good.len()] {
+                let cut = good[..at].rfind('\n').map_or(0, |i| i + 1);
+                texts.push(format!("{}{bad}{}", &good[..cut], &good[cut..]));
+            }
+        }
+        for text in &texts {
+            let whole = read_pieces(text, 1);
+            for pieces in [2, 3, 5, 8, 13] {
+                assert_eq!(read_pieces(text, pieces), whole, "{pieces} pieces");
+            }
+        }
+        let (mesh, _) = read_pieces(&good, 1).unwrap();
+        assert!(mesh.triangles.len() > 60 && !mesh.uv_triangles.is_empty());
+        assert!(texts[1..].iter().all(|t| read_pieces(t, 1).is_err()));
     }
 
     #[test]
