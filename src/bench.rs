@@ -55,6 +55,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let mut scene = tessera_render::Scene::build_owned(description, bundle)?;
     let loaded = start.elapsed().as_secs_f64();
     let after_load = peak_resident_bytes();
+    let resident = process_status_bytes("VmRSS:");
     let pool = thread_pool(args.threads)?;
     let mut base = args.settings.apply(scene.settings);
     if args.settings.spp.is_none() {
@@ -92,10 +93,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
             .map_or("unbounded".to_string(), |d| d.to_string()),
     );
     println!(
-        "load {loaded:.3} s (read + parse {parsed:.3} s, normals + emitters + BVH {:.3} s), peak resident {:.1} MB ({:.1} MB before loading)",
+        "load {loaded:.3} s (read + parse {parsed:.3} s, normals + emitters + BVH {:.3} s), peak resident {:.1} MB ({:.1} MB before loading), {:.1} MB resident once loaded",
         loaded - parsed,
         after_load as f64 / 1e6,
         before_load as f64 / 1e6,
+        resident as f64 / 1e6,
     );
     if let Some(r) = &reference {
         println!(
@@ -175,11 +177,16 @@ pub fn run(args: BenchArgs) -> Result<()> {
 
 /// The process's peak resident memory so far (`VmHWM`), in bytes; 0 where /proc does not say.
 fn peak_resident_bytes() -> u64 {
+    process_status_bytes("VmHWM:")
+}
+
+/// A size line (`VmHWM:`, `VmRSS:`, in kB) of /proc/self/status, in bytes; 0 where it does not say.
+fn process_status_bytes(key: &str) -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
             s.lines()
-                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .find_map(|l| l.strip_prefix(key))
                 .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
         })
         .map_or(0, |kb| kb * 1024)
