@@ -90,11 +90,14 @@ struct Chunk<'a> {
 fn resolve(k: i64, count: usize, what: &str) -> Result<u32, String> {
     let n = count as i64;
     if k == 0 || k > n || k < -n {
-        return Err(format!(
-            "face refers to {what} {k}, but {n} {what}s are defined before it"
-        ));
+        return Err(out_of_range(what, k, count));
     }
     Ok(if k > 0 { k - 1 } else { n + k } as u32)
+}
+
+/// The error of a face index `k` that none of the `count` elements defined before it has.
+fn out_of_range(what: &str, k: i64, count: usize) -> String {
+    format!("face refers to {what} {k}, but {count} {what}s are defined before it")
 }
 
 /// The `/`-separated parts of a face corner (`v`, `v/vt`, `v//vn`, `v/vt/vn`): `str::split`
@@ -346,8 +349,10 @@ fn read_in(
         mesh.positions.extend_from_slice(&chunk.positions);
         mesh.uvs.extend_from_slice(&chunk.uvs);
         mesh.normals.extend_from_slice(&chunk.normals);
+        // Each face after the usemtl statements before it; the chunk's last ones are for the
+        // next chunk's faces.
         let mut usemtl = chunk.usemtl.iter().peekable();
-        for (f, face) in chunk.faces.iter().enumerate() {
+        for f in 0..=chunk.faces.len() {
             while let Some((_, name, line)) = usemtl.next_if(|u| u.0 <= f) {
                 current = Some(use_material(
                     name,
@@ -357,6 +362,9 @@ fn read_in(
                     &mut counts,
                 ));
             }
+            let Some(face) = chunk.faces.get(f) else {
+                break;
+            };
             let line = face.line as usize;
             let defined = |kind: usize| before[kind] + face.defined[kind] as usize;
             let index = |kind: usize, k: i32| -> Result<u32, SceneError> {
@@ -388,15 +396,6 @@ fn read_in(
             };
             add_face(&corners, id, mesh, &mut counts);
         }
-        for (_, name, line) in usemtl {
-            current = Some(use_material(
-                name,
-                first_line + line,
-                material,
-                default_material,
-                &mut counts,
-            ));
-        }
         for (key, (count, line)) in chunk.unsupported {
             let e = unsupported.entry(key).or_insert((0, first_line + line));
             e.0 += count;
@@ -411,10 +410,7 @@ fn read_in(
                         k,
                         defined,
                         kind,
-                    } => {
-                        let n = (before[kind] + defined) as i64;
-                        format!("face refers to {what} {k}, but {n} {what}s are defined before it")
-                    }
+                    } => out_of_range(what, k, before[kind] + defined),
                 },
             ));
         }
