@@ -61,7 +61,6 @@ struct RawFace {
 enum ChunkError {
     Message(String),
     Index {
-        what: &'static str,
         k: i64,
         /// Elements of that kind the chunk had defined before the line.
         defined: usize,
@@ -134,14 +133,9 @@ const WHAT: [&str; 3] = ["vertex", "texture coordinate", "normal"];
 
 /// One index of a face corner as written (`kind`: 0 position, 1 texture coordinate, 2 normal;
 /// only a position is required), `defined` the chunk's counts so far.
-fn raw_index(
-    part: Option<&str>,
-    kind: usize,
-    required: bool,
-    defined: &[usize; 3],
-) -> Result<i32, ChunkError> {
+fn raw_index(part: Option<&str>, kind: usize, defined: &[usize; 3]) -> Result<i32, ChunkError> {
     let p = part.unwrap_or("");
-    if p.is_empty() && !required {
+    if p.is_empty() && kind != 0 {
         return Ok(ABSENT);
     }
     let what = WHAT[kind];
@@ -151,7 +145,6 @@ fn raw_index(
     match i32::try_from(k) {
         Ok(k) if k != ABSENT => Ok(k),
         _ => Err(ChunkError::Index {
-            what,
             k,
             defined: defined[kind],
             kind,
@@ -219,9 +212,9 @@ impl<'a> Chunk<'a> {
                         vn: ABSENT,
                     };
                     let read = (|| {
-                        c.v = raw_index(parts.next(), 0, true, &defined)?;
-                        c.vt = raw_index(parts.next(), 1, false, &defined)?;
-                        c.vn = raw_index(parts.next(), 2, false, &defined)?;
+                        c.v = raw_index(parts.next(), 0, &defined)?;
+                        c.vt = raw_index(parts.next(), 1, &defined)?;
+                        c.vn = raw_index(parts.next(), 2, &defined)?;
                         Ok(())
                     })();
                     // Kept even if it failed part-way: the indices before the failure are
@@ -405,12 +398,9 @@ fn read_in(
                 line,
                 match e {
                     ChunkError::Message(m) => m,
-                    ChunkError::Index {
-                        what,
-                        k,
-                        defined,
-                        kind,
-                    } => out_of_range(what, k, before[kind] + defined),
+                    ChunkError::Index { k, defined, kind } => {
+                        out_of_range(WHAT[kind], k, before[kind] + defined)
+                    }
                 },
             ));
         }

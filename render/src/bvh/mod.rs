@@ -87,24 +87,19 @@ impl Bvh {
     /// leaf order, once obvhs's temporary structures are gone.
     pub fn from_mesh(positions: &[Vec3A], triangles: &[[u32; 3]], preset: BvhPreset) -> Bvh {
         let vertices = |t: &[u32; 3]| t.map(|i| positions[i as usize]);
-        let mut extent = 0.0f32;
-        if let Some(first) = triangles.first() {
-            let (mut lo, mut hi) = (vertices(first)[0], vertices(first)[0]);
-            for t in triangles {
-                for v in vertices(t) {
-                    lo = lo.min(v);
-                    hi = hi.max(v);
-                }
-            }
-            extent = (hi - lo).max_element();
-        }
+        let cwbvh = (!triangles.is_empty())
+            .then(|| build_cwbvh(triangles.len(), |t| vertices(&triangles[t]), preset));
+        // The scene's extent is the root's box: the union of the triangles' boxes.
+        let extent = cwbvh
+            .as_ref()
+            .map_or(0.0, |b| (b.total_aabb.max - b.total_aabb.min).max_element());
         let exponent = if extent > 0.0 && extent.is_finite() {
             extent.log2().floor() as i32 - 30
         } else {
             -30
         };
         let k = 2f32.powi(exponent.clamp(-120, 100));
-        if triangles.is_empty() {
+        let Some(mut cwbvh) = cwbvh else {
             return Bvh {
                 cwbvh: None,
                 tris: Vec::new(),
@@ -113,8 +108,7 @@ impl Bvh {
                 inv_k: 1.0 / k,
                 avx2: false,
             };
-        }
-        let mut cwbvh = build_cwbvh(triangles.len(), |t| vertices(&triangles[t]), preset);
+        };
         // Traversal hands out leaf slots, never `primitive_indices`: it is our `order`.
         let order = std::mem::take(&mut cwbvh.primitive_indices);
         // Gathered on all cores (a collect keeps the order).
