@@ -45,15 +45,11 @@ struct RawCorner {
 
 const ABSENT: i32 = i32::MIN;
 
-/// A face as read: its line in the chunk, its corners in the chunk's corner list, and how many
-/// positions, texture coordinates and normals the chunk had defined before it.
+/// A face as read: its line in the chunk and its number of corners (they follow those of
+/// the faces before it in the chunk's corner list). 8 bytes: faces are most of a big OBJ.
 struct RawFace {
     line: u32,
-    first_corner: u32,
     corners: u32,
-    defined: [u32; 3],
-    /// Reading it failed (the chunk's error): its corners read so far are only checked.
-    failed: bool,
 }
 
 /// Why reading a chunk stopped: a message of its own, or an index out of range, which names
@@ -76,6 +72,12 @@ struct Chunk<'a> {
     uvs: Vec<[f32; 2]>,
     normals: Vec<Vec3A>,
     faces: Vec<RawFace>,
+    /// The last face's statement is where reading failed: its corners read so far are only
+    /// checked.
+    last_face_failed: bool,
+    /// How many positions, texture coordinates and normals the chunk had defined before each
+    /// face, as runs: (first face of the run, the counts), a run starting wherever they change.
+    defined: Vec<(u32, [u32; 3])>,
     corners: Vec<RawCorner>,
     /// `usemtl` statements: (faces read before it, name, line).
     usemtl: Vec<(usize, &'a str, usize)>,
@@ -231,14 +233,16 @@ impl<'a> Chunk<'a> {
                         "a face needs at least 3 vertices, this one has {corners}"
                     )));
                 }
+                let defined = defined.map(|d| d as u32);
+                if self.defined.last().is_none_or(|(_, d)| *d != defined) {
+                    self.defined.push((self.faces.len() as u32, defined));
+                }
                 self.faces.push(RawFace {
                     line: n as u32,
-                    first_corner: first_corner as u32,
                     corners: corners as u32,
-                    defined: defined.map(|d| d as u32),
-                    failed: failed.is_some(),
                 });
                 if let Some(e) = failed {
+                    self.last_face_failed = true;
                     return Err(e);
                 }
             }
@@ -345,6 +349,9 @@ fn read_in(
         // Each face after the usemtl statements before it; the chunk's last ones are for the
         // next chunk's faces.
         let mut usemtl = chunk.usemtl.iter().peekable();
+        let mut defined_runs = chunk.defined.iter().peekable();
+        let mut defined_here = [0u32; 3];
+        let mut first = 0;
         for f in 0..=chunk.faces.len() {
             while let Some((_, name, line)) = usemtl.next_if(|u| u.0 <= f) {
                 current = Some(use_material(
@@ -358,8 +365,11 @@ fn read_in(
             let Some(face) = chunk.faces.get(f) else {
                 break;
             };
+            while let Some((_, d)) = defined_runs.next_if(|r| r.0 as usize <= f) {
+                defined_here = *d;
+            }
             let line = face.line as usize;
-            let defined = |kind: usize| before[kind] + face.defined[kind] as usize;
+            let defined = |kind: usize| before[kind] + defined_here[kind] as usize;
             let index = |kind: usize, k: i32| -> Result<u32, SceneError> {
                 if k == ABSENT {
                     return Ok(NO_INDEX);
@@ -369,15 +379,16 @@ fn read_in(
                     .map_err(|m| at(line, m))
             };
             corners.clear();
-            let first = face.first_corner as usize;
-            for c in &chunk.corners[first..first + face.corners as usize] {
+            let corners_of_face = &chunk.corners[first..first + face.corners as usize];
+            first += face.corners as usize;
+            for c in corners_of_face {
                 corners.push(Corner {
                     v: index(0, c.v)?,
                     vt: index(1, c.vt)?,
                     vn: index(2, c.vn)?,
                 });
             }
-            if face.failed {
+            if chunk.last_face_failed && f + 1 == chunk.faces.len() {
                 break;
             }
             let id = match current {
