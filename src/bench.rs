@@ -156,9 +156,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
         println!("{:<8} {:>10} {:>9}", "bvh", "build_ms", "Mrays/s");
         let settings = tessera_job::RenderSettings { spp: 16, ..base };
         for (name, preset) in [
-            ("fast", BvhPreset::Fast),
-            ("medium", BvhPreset::Medium),
-            ("slow", BvhPreset::Slow),
+            ("sah", BvhPreset::Sah),
+            ("ploc", BvhPreset::Ploc),
+            ("splits", BvhPreset::Splits),
         ] {
             let start = Instant::now();
             scene.rebuild_bvh(preset);

@@ -207,8 +207,10 @@ impl Collapser<'_> {
     fn count_primitives(&mut self, node_index: usize) -> u32 {
         let node = self.bvh2.nodes[node_index];
         if node.is_leaf() {
-            self.primitive_indices
-                .push(self.bvh2.primitive_indices[node.first_index as usize]);
+            let first = node.first_index as usize;
+            self.primitive_indices.extend_from_slice(
+                &self.bvh2.primitive_indices[first..first + node.prim_count as usize],
+            );
             return node.prim_count;
         }
         self.count_primitives(node.first_index as usize)
@@ -219,7 +221,6 @@ impl Collapser<'_> {
     fn calculate_cost(&mut self, node_index: usize, max_prims_per_leaf: u32) -> u32 {
         let node = &self.bvh2.nodes[node_index];
         if node.is_leaf() {
-            assert_eq!(node.prim_count, 1, "obvhs's PLOC leaves hold one primitive");
             return node.prim_count;
         }
         let half_area = node.aabb().half_area();

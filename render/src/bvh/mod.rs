@@ -26,23 +26,27 @@ use rayon::prelude::*;
 use crate::geometry::{PreparedRay, Triangle, TriangleSoa};
 
 mod collapse;
+mod sah;
 mod wide;
 
-/// Which obvhs build preset to use (the benchmark compares them).
+/// How the BVH is built (the benchmark compares them).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BvhPreset {
+    /// Ours: the binned SAH ([`sah`]) on all cores, then [`collapse`]d to 8 wide.
     #[default]
-    Fast,
-    Medium,
-    Slow,
+    Sah,
+    /// obvhs's PLOC and reinsertion (its fast preset: our build until 2026-12), then
+    /// [`collapse`]d to 8 wide.
+    Ploc,
+    /// obvhs's slow preset: triangles split spatially before its PLOC.
+    Splits,
 }
 
 impl BvhPreset {
     fn params(self) -> BvhBuildParams {
         match self {
-            BvhPreset::Fast => BvhBuildParams::fast_build(),
-            BvhPreset::Medium => BvhBuildParams::medium_build(),
-            BvhPreset::Slow => BvhBuildParams::slow_build(),
+            BvhPreset::Sah | BvhPreset::Ploc => BvhBuildParams::fast_build(),
+            BvhPreset::Splits => BvhBuildParams::slow_build(),
         }
     }
 }
@@ -327,24 +331,34 @@ impl Bvh {
     }
 }
 
-/// obvhs's CWBVH over `count` triangles, `vertices(t)` giving triangle `t`'s corners: its
-/// `build_cwbvh_from_tris` for the presets that split triangles (those need the triangles
-/// themselves), else the same steps with less memory: obvhs's PLOC from leaves we fill from the
-/// mesh (no list of boxes beside them), its reinsertion, and [`collapse`]'s lean conversion.
-fn build_cwbvh(count: usize, vertices: impl Fn(usize) -> [Vec3A; 3], preset: BvhPreset) -> CwBvh {
+/// The CWBVH over `count` triangles, `vertices(t)` giving triangle `t`'s corners. Our binned
+/// SAH by default; obvhs's PLOC and reinsertion, or its `build_cwbvh_from_tris` for the preset
+/// that splits triangles (that needs the triangles themselves), for comparison.
+fn build_cwbvh(
+    count: usize,
+    vertices: impl Fn(usize) -> [Vec3A; 3] + Sync,
+    preset: BvhPreset,
+) -> CwBvh {
     let params = preset.params();
-    if params.pre_split {
-        let tris: Vec<obvhs::triangle::Triangle> = (0..count)
-            .map(|t| {
-                let [v0, v1, v2] = vertices(t);
-                obvhs::triangle::Triangle { v0, v1, v2 }
-            })
-            .collect();
-        return build_cwbvh_from_tris(&tris, params, &mut Duration::default());
+    let max_leaf = params.max_prims_per_leaf.clamp(1, 3);
+    let aabb = |t| Aabb::from_points(&vertices(t));
+    match preset {
+        BvhPreset::Sah => collapse::bvh2_to_cwbvh(&sah::build(count, aabb, max_leaf), max_leaf),
+        BvhPreset::Ploc => {
+            let mut bvh2 = ploc(count, aabb, &params);
+            ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
+            collapse::bvh2_to_cwbvh(&bvh2, max_leaf)
+        }
+        BvhPreset::Splits => {
+            let tris: Vec<obvhs::triangle::Triangle> = (0..count)
+                .map(|t| {
+                    let [v0, v1, v2] = vertices(t);
+                    obvhs::triangle::Triangle { v0, v1, v2 }
+                })
+                .collect();
+            build_cwbvh_from_tris(&tris, params, &mut Duration::default())
+        }
     }
-    let mut bvh2 = ploc(count, |t| Aabb::from_points(&vertices(t)), &params);
-    ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
-    collapse::bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3))
 }
 
 /// obvhs's `PlocBuilder::build` over the boxes `aabb(0..count)`, which it would read from a
@@ -440,9 +454,13 @@ mod tests {
     }
 
     fn check_against_brute_force(scale: f32, offset: Vec3A) {
+        check_n_against_brute_force(500, scale, offset);
+    }
+
+    fn check_n_against_brute_force(n: usize, scale: f32, offset: Vec3A) {
         let mut rng = Lcg(7);
-        let tris = random_soup(&mut rng, 500, scale, offset);
-        let bvh = Bvh::build(&tris, BvhPreset::Fast);
+        let tris = random_soup(&mut rng, n, scale, offset);
+        let bvh = Bvh::build(&tris, BvhPreset::Sah);
         let mut hits = 0;
         for _ in 0..3000 {
             let o = (rng.v() * 14.0 - 2.0) * scale + offset;
@@ -477,6 +495,13 @@ mod tests {
         assert!(hits > 300, "the test rays must hit something ({hits})");
     }
 
+    /// Enough triangles that the SAH build splits the top on one thread and builds many
+    /// subtrees on all cores, then joins them.
+    #[test]
+    fn agrees_with_brute_force_over_many_subtrees() {
+        check_n_against_brute_force(30_000, 1.0, Vec3A::ZERO);
+    }
+
     #[test]
     fn agrees_with_brute_force_at_unit_scale() {
         check_against_brute_force(1.0, Vec3A::ZERO);
@@ -498,7 +523,7 @@ mod tests {
         // obvhs alone would skip nodes closer than 1e-4 (in direction units) to the origin.
         let s = 1e-3;
         let tri = Triangle::new(vec3a(0.0, 0.0, 0.0), vec3a(s, 0.0, 0.0), vec3a(0.0, s, 0.0));
-        let bvh = Bvh::build(&[tri], BvhPreset::Fast);
+        let bvh = Bvh::build(&[tri], BvhPreset::Sah);
         let o = vec3a(0.2 * s, 0.2 * s, 1e-7);
         let hit = bvh
             .closest(o, vec3a(0.0, 0.0, -1.0), f32::INFINITY)
@@ -509,13 +534,13 @@ mod tests {
 
     #[test]
     fn empty_scene_hits_nothing() {
-        let bvh = Bvh::build(&[], BvhPreset::Fast);
+        let bvh = Bvh::build(&[], BvhPreset::Sah);
         assert!(bvh.closest(Vec3A::ZERO, Vec3A::X, f32::INFINITY).is_none());
         assert!(!bvh.occluded(Vec3A::ZERO, Vec3A::X, f32::INFINITY));
     }
 
-    /// The CWBVH built from the mesh is the one obvhs builds from the same triangles, node for
-    /// node, for each preset (PLOC from leaves we fill, and our collapse, change no node).
+    /// With obvhs's PLOC, the CWBVH built from the mesh is the one obvhs builds from the same
+    /// triangles, node for node (PLOC from leaves we fill, and our collapse, change no node).
     #[test]
     fn the_mesh_build_is_obvhs_build_node_for_node() {
         let mut rng = Lcg(5);
@@ -529,24 +554,19 @@ mod tests {
                 vec3a(x, 0.0, z + 1.0),
             ));
         }
-        for preset in [BvhPreset::Fast, BvhPreset::Medium] {
-            let obvhs_tris: Vec<obvhs::triangle::Triangle> = tris
-                .iter()
-                .map(|t| obvhs::triangle::Triangle {
-                    v0: t.p[0],
-                    v1: t.p[1],
-                    v2: t.p[2],
-                })
-                .collect();
-            let theirs =
-                build_cwbvh_from_tris(&obvhs_tris, preset.params(), &mut Duration::default());
-            let ours = build_cwbvh(tris.len(), |t| tris[t].p, preset);
-            assert!(ours.nodes.len() > 100, "{}", ours.nodes.len());
-            assert!(ours.nodes == theirs.nodes, "{preset:?}: the nodes differ");
-            assert_eq!(
-                ours.primitive_indices, theirs.primitive_indices,
-                "{preset:?}"
-            );
-        }
+        let obvhs_tris: Vec<obvhs::triangle::Triangle> = tris
+            .iter()
+            .map(|t| obvhs::triangle::Triangle {
+                v0: t.p[0],
+                v1: t.p[1],
+                v2: t.p[2],
+            })
+            .collect();
+        let preset = BvhPreset::Ploc;
+        let theirs = build_cwbvh_from_tris(&obvhs_tris, preset.params(), &mut Duration::default());
+        let ours = build_cwbvh(tris.len(), |t| tris[t].p, preset);
+        assert!(ours.nodes.len() > 100, "{}", ours.nodes.len());
+        assert!(ours.nodes == theirs.nodes, "the nodes differ");
+        assert_eq!(ours.primitive_indices, theirs.primitive_indices);
     }
 }
