@@ -15,6 +15,7 @@ use obvhs::{
     bvh2::Bvh2,
     cwbvh::{BRANCHING, CwBvh, node::CwBvhNode},
 };
+use rayon::prelude::*;
 
 const INVALID: u8 = u8::MAX;
 const INVALID32: u32 = u32::MAX;
@@ -58,8 +59,6 @@ pub fn bvh2_to_cwbvh(bvh2: &Bvh2, max_prims_per_leaf: u32) -> CwBvh {
     }
     let mut c = Collapser {
         bvh2,
-        nodes: Vec::with_capacity(bvh2.primitive_indices.len()),
-        primitive_indices: Vec::with_capacity(bvh2.primitive_indices.len()),
         rows,
         decisions: vec![Decision::default(); internal as usize * 7],
         direction_lut: std::array::from_fn(|s| {
@@ -70,22 +69,58 @@ pub fn bvh2_to_cwbvh(bvh2: &Bvh2, max_prims_per_leaf: u32) -> CwBvh {
             )
         }),
     };
-    c.nodes.push(CwBvhNode::default());
     c.calculate_cost(0, max_prims_per_leaf);
-    c.convert(0, 0);
+    let mut out = Out::new();
+    c.convert(&mut out, 0, 0, 0);
     CwBvh {
-        nodes: c.nodes,
-        primitive_indices: c.primitive_indices,
+        nodes: out.nodes,
+        primitive_indices: out.primitive_indices,
         total_aabb: *bvh2.nodes[0].aabb(),
         exact_node_aabbs: None,
         uses_spatial_splits: bvh2.uses_spatial_splits,
     }
 }
 
-struct Collapser<'a> {
-    bvh2: &'a Bvh2,
+/// Below this depth of the 8-wide tree, a node's internal children are converted on all
+/// cores, each into an [`Out`] of its own, appended in order: the nodes obvhs's depth-first
+/// conversion lays out, in the same order.
+const PARALLEL_DEPTH: usize = 2;
+
+/// The 8-wide nodes and leaf order made so far, in depth-first order: a node's children are
+/// made together, then the subtree of each internal child in turn.
+struct Out {
     nodes: Vec<CwBvhNode>,
     primitive_indices: Vec<u32>,
+}
+
+impl Out {
+    /// Room for the root only.
+    fn new() -> Out {
+        Out {
+            nodes: vec![CwBvhNode::default()],
+            primitive_indices: Vec::new(),
+        }
+    }
+
+    /// Append `part`, a subtree converted on its own (its root at 0), whose root is our node
+    /// `slot`: its node `i ≥ 1` becomes our next, and its indices follow ours.
+    fn append(&mut self, slot: usize, part: Out) {
+        let node_offset = self.nodes.len() as u32 - 1;
+        let primitive_offset = self.primitive_indices.len() as u32;
+        let moved = |mut n: CwBvhNode| {
+            n.child_base_idx += node_offset;
+            n.primitive_base_idx += primitive_offset;
+            n
+        };
+        self.nodes[slot] = moved(part.nodes[0]);
+        self.nodes.extend(part.nodes[1..].iter().map(|&n| moved(n)));
+        self.primitive_indices
+            .extend_from_slice(&part.primitive_indices);
+    }
+}
+
+struct Collapser<'a> {
+    bvh2: &'a Bvh2,
     /// Each binary node's row in `decisions` ([`NO_ROW`] for a leaf).
     rows: Vec<u32>,
     /// 7 entries per internal binary node: the best way to spend `i + 1` child slots on it.
@@ -123,8 +158,10 @@ impl Collapser<'_> {
         }
     }
 
-    fn convert(&mut self, node_index_bvh8: usize, node_index_bvh2: usize) {
-        let mut node = self.nodes[node_index_bvh8];
+    /// Make 8-wide node `node_index_bvh8` (already in `out`) of binary node `node_index_bvh2`,
+    /// its children, and their subtrees, at `depth` of the 8-wide tree.
+    fn convert(&self, out: &mut Out, node_index_bvh8: usize, node_index_bvh2: usize, depth: usize) {
+        let mut node = out.nodes[node_index_bvh8];
         let aabb = self.bvh2.nodes[node_index_bvh2].aabb();
         let node_p = aabb.min;
         node.p = node_p.into();
@@ -143,8 +180,8 @@ impl Collapser<'_> {
         self.order_children(node_index_bvh2, &mut children, child_count as usize);
 
         node.imask = 0;
-        node.primitive_base_idx = self.primitive_indices.len() as u32;
-        node.child_base_idx = self.nodes.len() as u32;
+        node.primitive_base_idx = out.primitive_indices.len() as u32;
+        node.child_base_idx = out.nodes.len() as u32;
 
         let mut num_internal_nodes = 0;
         let mut num_primitives = 0_u32;
@@ -168,7 +205,7 @@ impl Collapser<'_> {
 
             match self.kind(child_index as usize, 0) {
                 DecisionKind::Leaf => {
-                    let primitive_count = self.count_primitives(child_index as usize);
+                    let primitive_count = self.count_primitives(out, child_index as usize);
                     // The three highest bits: the primitive count in unary.
                     node.child_meta[i] = num_primitives as u8
                         | match primitive_count {
@@ -187,34 +224,49 @@ impl Collapser<'_> {
                 DecisionKind::Distribute => unreachable!("slot 0 never distributes"),
             }
         }
-        self.nodes
-            .resize(self.nodes.len() + num_internal_nodes, CwBvhNode::default());
-        self.nodes[node_index_bvh8] = node;
+        out.nodes
+            .resize(out.nodes.len() + num_internal_nodes, CwBvhNode::default());
+        out.nodes[node_index_bvh8] = node;
 
-        let mut offset = 0;
-        for (i, &child_index) in children.iter().enumerate() {
-            if child_index != INVALID32 && (node.imask & (1 << i)) != 0 {
-                self.convert(
-                    (node.child_base_idx + offset) as usize,
-                    child_index as usize,
-                );
-                offset += 1;
+        // The internal children: (their 8-wide slot, their binary node).
+        let internal = children
+            .iter()
+            .enumerate()
+            .filter(|&(i, &c)| c != INVALID32 && (node.imask & (1 << i)) != 0)
+            .enumerate()
+            .map(|(offset, (_, &c))| (node.child_base_idx as usize + offset, c as usize));
+        if depth < PARALLEL_DEPTH && num_internal_nodes > 1 {
+            let internal: Vec<(usize, usize)> = internal.collect();
+            let parts: Vec<Out> = internal
+                .par_iter()
+                .map(|&(_, child)| {
+                    let mut part = Out::new();
+                    self.convert(&mut part, 0, child, depth + 1);
+                    part
+                })
+                .collect();
+            for (&(slot, _), part) in internal.iter().zip(parts) {
+                out.append(slot, part);
+            }
+        } else {
+            for (slot, child) in internal {
+                self.convert(out, slot, child, depth + 1);
             }
         }
     }
 
     /// The primitives under binary node `node_index`, appended to the leaf order.
-    fn count_primitives(&mut self, node_index: usize) -> u32 {
+    fn count_primitives(&self, out: &mut Out, node_index: usize) -> u32 {
         let node = self.bvh2.nodes[node_index];
         if node.is_leaf() {
             let first = node.first_index as usize;
-            self.primitive_indices.extend_from_slice(
+            out.primitive_indices.extend_from_slice(
                 &self.bvh2.primitive_indices[first..first + node.prim_count as usize],
             );
             return node.prim_count;
         }
-        self.count_primitives(node.first_index as usize)
-            + self.count_primitives((node.first_index + 1) as usize)
+        self.count_primitives(out, node.first_index as usize)
+            + self.count_primitives(out, (node.first_index + 1) as usize)
     }
 
     /// Fill the cost table below `node_index`; returns its primitive count.

@@ -10,11 +10,11 @@
 //! the binary nodes (32 bytes, about one per triangle with leaves of 1 to 3).
 //!
 //! Determinism: the tree depends only on the triangles, never on the thread count. The top of
-//! the tree is split on the calling thread (the binning of a long range on all cores: its
-//! boxes' unions and counts are exact in any order), then the subtrees below [`task_size`]
-//! triangles are built each on one thread, and put together in a fixed order.
+//! the tree is split on all cores (`rayon::join`, and the binning of a long range in chunks:
+//! its boxes' unions and counts are exact in any order), the subtrees below [`task_size`]
+//! triangles each on one thread, and the parts are laid out in a fixed order.
 
-use glam::Vec3A;
+use glam::{UVec3, Vec3A, Vec4};
 use obvhs::{
     aabb::Aabb,
     bvh2::{Bvh2, node::Bvh2Node},
@@ -30,25 +30,37 @@ const FEW: usize = 48;
 const PARALLEL_BINNING: usize = 1 << 15;
 const BIN_CHUNK: usize = 1 << 13;
 
-/// A triangle's box and index, in 28 bytes: the build moves these, so that a node's triangles
-/// are read in order.
+/// A triangle's box and index, in 32 bytes (two SIMD lanes' worth): the build moves these, so
+/// that a node's triangles are read in order.
 #[derive(Clone, Copy)]
 struct PrimRef {
-    min: [f32; 3],
-    max: [f32; 3],
-    index: u32,
+    /// The box's minimum, and in the fourth lane the triangle's index (its bits).
+    min_index: Vec4,
+    max: Vec3A,
 }
 
 impl PrimRef {
+    fn new(aabb: &Aabb, index: u32) -> PrimRef {
+        PrimRef {
+            min_index: aabb.min.extend(f32::from_bits(index)),
+            max: aabb.max,
+        }
+    }
+
+    #[inline]
+    fn index(&self) -> u32 {
+        self.min_index.w.to_bits()
+    }
+
     #[inline]
     fn aabb(&self) -> Aabb {
-        Aabb::new(self.min.into(), self.max.into())
+        Aabb::new(Vec3A::from_vec4(self.min_index), self.max)
     }
 
     /// Twice the box's centre (the split planes are placed in this doubled space).
     #[inline]
     fn centroid2(&self) -> Vec3A {
-        Vec3A::from(self.min) + Vec3A::from(self.max)
+        Vec3A::from_vec4(self.min_index) + self.max
     }
 }
 
@@ -107,23 +119,26 @@ struct Split {
     right: Aabb,
 }
 
-/// The slab (of `B`) of a doubled centroid coordinate `c`, in a range starting at `lo` with
-/// `scale` slabs per unit.
+/// The slabs (of `B`) along the three axes of a doubled centroid `c`, in a range starting at
+/// `lo` with `scale` slabs per unit.
 #[inline]
-fn bin_of<const B: usize>(c: f32, lo: f32, scale: f32) -> usize {
-    (((c - lo) * scale) as usize).min(B - 1)
+fn bins_of<const B: usize>(c: Vec3A, lo: Vec3A, scale: Vec3A) -> UVec3 {
+    ((c - lo) * scale)
+        .min(Vec3A::splat((B - 1) as f32))
+        .max(Vec3A::ZERO)
+        .as_uvec3()
 }
 
 /// `B` slabs per the doubled centroids' extent along each axis (0 where it is flat).
-fn scales<const B: usize>(centroids: &Aabb) -> [f32; 3] {
+fn scales<const B: usize>(centroids: &Aabb) -> Vec3A {
     let extent = centroids.max - centroids.min;
-    std::array::from_fn(|a| {
+    Vec3A::from_array(std::array::from_fn(|a| {
         if extent[a] > 0.0 {
             B as f32 / extent[a]
         } else {
             0.0
         }
-    })
+    }))
 }
 
 /// obvhs's binary BVH over `count` triangles with boxes `aabb(t)`: nodes whose
@@ -136,39 +151,17 @@ pub fn build(count: usize, aabb: impl Fn(usize) -> Aabb + Sync, max_leaf: u32) -
     }
     let mut refs: Vec<PrimRef> = (0..count)
         .into_par_iter()
-        .map(|t| {
-            let b = aabb(t);
-            PrimRef {
-                min: b.min.into(),
-                max: b.max.into(),
-                index: t as u32,
-            }
-        })
+        .map(|t| PrimRef::new(&aabb(t), t as u32))
         .collect();
     let max_leaf = max_leaf.max(1) as usize;
     let root = range_of(&refs);
     let nodes = build_tree(&mut refs, root, max_leaf);
-    let primitive_indices = refs.par_iter().map(|r| r.index).collect();
+    let primitive_indices = refs.par_iter().map(PrimRef::index).collect();
     Bvh2 {
         nodes,
         primitive_indices,
         ..Bvh2::default()
     }
-}
-
-/// Subtrees of fewer triangles than this are built each on one thread: about 64 of them
-/// (a few per core, for balance), never smaller than 4096.
-fn task_size(count: usize) -> usize {
-    (count / 64).max(4096)
-}
-
-/// A subtree to build on one thread: its root's slot among the top nodes, and its
-/// triangles' slots and range.
-struct Task {
-    slot: usize,
-    start: usize,
-    len: usize,
-    range: Range,
 }
 
 /// The range of `refs`, on all cores for many.
@@ -190,51 +183,50 @@ fn range_of(refs: &[PrimRef]) -> Range {
     }
 }
 
-/// The whole tree: its top split here, its subtrees on all cores, joined in order.
+/// Subtrees of fewer triangles than this are built each on one thread: about 64 of them
+/// (a few per core, for balance), never smaller than 4096.
+fn task_size(count: usize) -> usize {
+    (count / 64).max(4096)
+}
+
+/// Below this depth the top of the tree is split with `rayon::join`; a range still at least
+/// [`task_size`] long there (only splits that peel off a few triangles again and again get
+/// there) is built on one thread, without recursion.
+const TOP_DEPTH: usize = 48;
+
+/// The top of the tree: splits, down to subtrees built each on one thread.
+enum Top {
+    Split(Aabb, Box<[Top; 2]>),
+    /// The subtree's nodes, its root first, its children indices its own.
+    Subtree(Vec<Bvh2Node>),
+}
+
+/// The whole tree: its top split on all cores, its subtrees built each on one thread, then
+/// laid out in a fixed order (the top's nodes first, then each subtree's), so the same tree
+/// has the same nodes whatever thread built which part.
 fn build_tree(refs: &mut [PrimRef], root: Range, max_leaf: usize) -> Vec<Bvh2Node> {
-    let task = task_size(refs.len());
+    let top = build_top(refs, 0, root, task_size(refs.len()), max_leaf, 0);
     let mut nodes = vec![Bvh2Node::default()];
-    let mut tasks = Vec::new();
-    let mut todo = vec![(0usize, 0usize, refs.len(), root)];
-    while let Some((slot, start, len, range)) = todo.pop() {
-        if len < task {
-            tasks.push(Task {
-                slot,
-                start,
-                len,
-                range,
-            });
-            continue;
+    let mut subtrees = Vec::new();
+    let mut todo = vec![(0usize, top)];
+    while let Some((slot, top)) = todo.pop() {
+        match top {
+            Top::Split(bounds, children) => {
+                let first = nodes.len();
+                nodes[slot] = Bvh2Node::new(bounds, 0, first as u32);
+                nodes.push(Bvh2Node::default());
+                nodes.push(Bvh2Node::default());
+                let [left, right] = *children;
+                todo.push((first + 1, right));
+                todo.push((first, left));
+            }
+            Top::Subtree(subtree) => subtrees.push((slot, subtree)),
         }
-        let (left_len, left, right) = split(&mut refs[start..start + len], &range);
-        let first = nodes.len();
-        nodes[slot] = Bvh2Node::new(range.bounds, 0, first as u32);
-        nodes.push(Bvh2Node::default());
-        nodes.push(Bvh2Node::default());
-        todo.push((first + 1, start + left_len, len - left_len, right));
-        todo.push((first, start, left_len, left));
     }
-    // Hand each task its own triangles.
-    tasks.sort_by_key(|t| t.start);
-    let mut slices = Vec::with_capacity(tasks.len());
-    let mut rest = refs;
-    let mut at = 0;
-    for t in &tasks {
-        let (_, tail) = rest.split_at_mut(t.start - at);
-        let (mine, tail) = tail.split_at_mut(t.len);
-        slices.push(mine);
-        rest = tail;
-        at = t.start + t.len;
-    }
-    let subtrees: Vec<Vec<Bvh2Node>> = tasks
-        .par_iter()
-        .zip(slices.into_par_iter())
-        .map(|(t, slice)| build_subtree(slice, t.start, t.range, max_leaf))
-        .collect();
-    let total = nodes.len() + subtrees.iter().map(|s| s.len() - 1).sum::<usize>();
+    let total = nodes.len() + subtrees.iter().map(|(_, s)| s.len() - 1).sum::<usize>();
     nodes.reserve_exact(total - nodes.len());
-    for (t, subtree) in tasks.iter().zip(subtrees) {
-        // The subtree's node i ≥ 1 goes to offset + i − 1, its root to the task's slot.
+    for (slot, subtree) in subtrees {
+        // The subtree's node i ≥ 1 goes to offset + i − 1, its root to its slot.
         let offset = nodes.len() as u32;
         let moved = |mut n: Bvh2Node| {
             if !n.is_leaf() {
@@ -242,10 +234,31 @@ fn build_tree(refs: &mut [PrimRef], root: Range, max_leaf: usize) -> Vec<Bvh2Nod
             }
             n
         };
-        nodes[t.slot] = moved(subtree[0]);
+        nodes[slot] = moved(subtree[0]);
         nodes.extend(subtree[1..].iter().map(|&n| moved(n)));
     }
     nodes
+}
+
+/// The top of the tree over `refs` (slots `start..` of the whole array), at `depth`.
+fn build_top(
+    refs: &mut [PrimRef],
+    start: usize,
+    range: Range,
+    task: usize,
+    max_leaf: usize,
+    depth: usize,
+) -> Top {
+    if refs.len() < task || depth == TOP_DEPTH {
+        return Top::Subtree(build_subtree(refs, start, range, max_leaf));
+    }
+    let (left_len, left, right) = split(refs, &range);
+    let (l, r) = refs.split_at_mut(left_len);
+    let (l, r) = rayon::join(
+        || build_top(l, start, left, task, max_leaf, depth + 1),
+        || build_top(r, start + left_len, right, task, max_leaf, depth + 1),
+    );
+    Top::Split(range.bounds, Box::new([l, r]))
 }
 
 /// The subtree over `refs` (slots `start..` of the whole array), root first.
@@ -289,7 +302,7 @@ fn split_with<const B: usize>(refs: &mut [PrimRef], range: &Range) -> (usize, Ra
     let lo = range.centroids.min;
     if let Some(split) = best_split::<B>(refs, lo, scale) {
         let (axis, bin) = (split.axis, split.bin);
-        let goes_left = |p: &PrimRef| bin_of::<B>(p.centroid2()[axis], lo[axis], scale[axis]) < bin;
+        let goes_left = |p: &PrimRef| (bins_of::<B>(p.centroid2(), lo, scale)[axis] as usize) < bin;
         let (left_len, left_centroids, right_centroids) = partition(refs, goes_left);
         return (
             left_len,
@@ -310,13 +323,13 @@ fn split_with<const B: usize>(refs: &mut [PrimRef], range: &Range) -> (usize, Ra
 }
 
 /// The `B` bins along each axis of `refs`, on all cores for many.
-fn bins<const B: usize>(refs: &[PrimRef], lo: Vec3A, scale: [f32; 3]) -> [[Bin; B]; 3] {
+fn bins<const B: usize>(refs: &[PrimRef], lo: Vec3A, scale: Vec3A) -> [[Bin; B]; 3] {
     let fill = |chunk: &[PrimRef]| {
         let mut bins = [[Bin::EMPTY; B]; 3];
         for p in chunk {
-            let (aabb, c) = (p.aabb(), p.centroid2());
+            let (aabb, slabs) = (p.aabb(), bins_of::<B>(p.centroid2(), lo, scale));
             for axis in 0..3 {
-                let bin = &mut bins[axis][bin_of::<B>(c[axis], lo[axis], scale[axis])];
+                let bin = &mut bins[axis][slabs[axis] as usize];
                 bin.bounds = bin.bounds.union(&aabb);
                 bin.count += 1;
             }
@@ -336,7 +349,7 @@ fn bins<const B: usize>(refs: &[PrimRef], lo: Vec3A, scale: [f32; 3]) -> [[Bin; 
 }
 
 /// The plane of least SAH cost with triangles on both sides, if there is one.
-fn best_split<const B: usize>(refs: &[PrimRef], lo: Vec3A, scale: [f32; 3]) -> Option<Split> {
+fn best_split<const B: usize>(refs: &[PrimRef], lo: Vec3A, scale: Vec3A) -> Option<Split> {
     let bins = bins::<B>(refs, lo, scale);
     let mut best: Option<(f32, Split)> = None;
     for (axis, bins) in bins.iter().enumerate() {
