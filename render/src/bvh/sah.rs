@@ -1,12 +1,13 @@
 //! The binary BVH that [`super::collapse`] turns into the 8-wide one, built top-down by the
-//! binned surface-area heuristic (Wald 2007), in place over one array of triangle indices.
+//! binned surface-area heuristic (Wald 2007), in place over one array of the triangles' boxes
+//! and indices.
 //!
 //! Each split sorts a node's triangles into [`BINS`] equal slabs of their centroids' box along
 //! each axis and takes the plane between two slabs that minimises `A_left n_left + A_right
 //! n_right` (the expected cost of testing the two children, by the surface-area heuristic).
 //! A node of at most `max_leaf` triangles is a leaf (the 8-wide node's limit, 3).
 //!
-//! Memory: beside the mesh, a box and an index per triangle (28 bytes) while it builds, and
+//! Memory: beside the mesh, a box and an index per triangle (32 bytes) while it builds, and
 //! the binary nodes (32 bytes, about one per triangle with leaves of 1 to 3).
 //!
 //! Determinism: the tree depends only on the triangles, never on the thread count. The top of
