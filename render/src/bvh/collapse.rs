@@ -422,13 +422,7 @@ mod tests {
     /// boxes and flat ones tiling a plane, at every leaf size.
     #[test]
     fn the_collapse_is_obvhs_node_for_node() {
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 40) as f32) / (1u64 << 24) as f32
-        };
+        let mut next = crate::bvh::lcg(0x2545_f491_4f6c_dd1du64);
         let mut boxes = Vec::new();
         for i in 0..3000 {
             let c = if i % 2 == 0 {

@@ -421,6 +421,22 @@ pub fn closest_brute_force(
     best
 }
 
+/// The tests' random numbers in [0, 1): a 64-bit LCG (Knuth's MMIX constants), its top 24
+/// bits of each state.
+#[cfg(test)]
+fn lcg_step(state: &mut u64) -> f32 {
+    *state = state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*state >> 40) as f32) / (1u64 << 24) as f32
+}
+
+/// [`lcg_step`]'s stream from `seed`.
+#[cfg(test)]
+fn lcg(mut seed: u64) -> impl FnMut() -> f32 {
+    move || lcg_step(&mut seed)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -430,11 +446,7 @@ mod tests {
     struct Lcg(u64);
     impl Lcg {
         fn next(&mut self) -> f32 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((self.0 >> 40) as f32) / (1u64 << 24) as f32
+            lcg_step(&mut self.0)
         }
         fn v(&mut self) -> Vec3A {
             vec3a(self.next(), self.next(), self.next())

@@ -175,12 +175,21 @@ fn range_of(refs: &[PrimRef]) -> Range {
         }
         r
     };
+    reduce_chunks(refs, fill, || Range::EMPTY, |a, b| a.merge(&b))
+}
+
+/// `fill` of `refs`: at once for a short range, else of each chunk of [`BIN_CHUNK`] on all
+/// cores, the chunks' results `merge`d (which must not depend on the order: unions, counts).
+fn reduce_chunks<T: Send>(
+    refs: &[PrimRef],
+    fill: impl Fn(&[PrimRef]) -> T + Sync + Send,
+    empty: impl Fn() -> T + Sync + Send,
+    merge: impl Fn(T, T) -> T + Sync + Send,
+) -> T {
     if refs.len() < PARALLEL_BINNING {
         fill(refs)
     } else {
-        refs.par_chunks(BIN_CHUNK)
-            .map(fill)
-            .reduce(|| Range::EMPTY, |a, b| a.merge(&b))
+        refs.par_chunks(BIN_CHUNK).map(fill).reduce(empty, merge)
     }
 }
 
@@ -337,16 +346,10 @@ fn bins<const B: usize>(refs: &[PrimRef], lo: Vec3A, scale: Vec3A) -> [[Bin; B];
         }
         bins
     };
-    if refs.len() < PARALLEL_BINNING {
-        fill(refs)
-    } else {
-        let merge = |a: [[Bin; B]; 3], b: [[Bin; B]; 3]| {
-            std::array::from_fn(|axis| std::array::from_fn(|k| a[axis][k].merge(&b[axis][k])))
-        };
-        refs.par_chunks(BIN_CHUNK)
-            .map(fill)
-            .reduce(|| [[Bin::EMPTY; B]; 3], merge)
-    }
+    let merge = |a: [[Bin; B]; 3], b: [[Bin; B]; 3]| {
+        std::array::from_fn(|axis| std::array::from_fn(|k| a[axis][k].merge(&b[axis][k])))
+    };
+    reduce_chunks(refs, fill, || [[Bin::EMPTY; B]; 3], merge)
 }
 
 /// The plane of least SAH cost with triangles on both sides, if there is one.
@@ -421,20 +424,10 @@ mod tests {
     use super::*;
     use glam::vec3a;
 
-    fn lcg(seed: u64) -> impl FnMut() -> f32 {
-        let mut s = seed;
-        move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 40) as f32) / (1u64 << 24) as f32
-        }
-    }
-
     /// A soup of small random triangles, a floor of flat ones and a stack of identical ones
     /// (centroids that coincide, which no plane separates).
     fn mesh(n: usize) -> Vec<[Vec3A; 3]> {
-        let mut next = lcg(3);
+        let mut next = crate::bvh::lcg(3);
         let mut tris = Vec::with_capacity(n);
         while tris.len() < n {
             let k = tris.len();

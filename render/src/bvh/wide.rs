@@ -108,13 +108,7 @@ mod tests {
             eprintln!("no AVX2 on this CPU: nothing to compare");
             return;
         }
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 40) as f32) / (1u64 << 24) as f32
-        };
+        let mut next = crate::bvh::lcg(0x9e37_79b9_7f4a_7c15u64);
         let mut tris = Vec::new();
         for i in 0..40 {
             for j in 0..40 {
