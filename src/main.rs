@@ -8,7 +8,6 @@ mod farm;
 mod loadgen;
 mod local;
 mod log;
-mod memory;
 mod metrics;
 mod plot;
 mod queue;
@@ -84,7 +83,6 @@ struct RenderArgs {
 }
 
 fn main() {
-    memory::return_large_frees_to_the_system();
     let cli = Cli::parse();
     log::init(cli.log_format);
     let result = match cli.command {

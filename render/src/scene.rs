@@ -52,6 +52,7 @@ impl Scene {
     /// [`Scene::build`] from a bundle it may consume: every file but the textures is dropped
     /// before the BVH is built.
     pub fn build_owned(desc: SceneDescription, mut bundle: Bundle) -> Result<Scene, SceneError> {
+        let _loading = tessera_scene::memory::Loading::start();
         let textures: std::collections::HashSet<&str> = desc
             .materials
             .iter()
@@ -67,6 +68,7 @@ impl Scene {
     /// Make a checked description renderable: normals, materials (their textures decoded from
     /// `bundle`), emitters, BVH.
     pub fn build(desc: SceneDescription, bundle: &Bundle) -> Result<Scene, SceneError> {
+        let _loading = tessera_scene::memory::Loading::start();
         let SceneDescription {
             name,
             camera,

@@ -15,6 +15,7 @@ mod config;
 mod description;
 mod error;
 mod load;
+pub mod memory;
 mod mtl;
 mod obj;
 

@@ -20,6 +20,7 @@ pub const MAX_TEXTURE_SIDE: u32 = 1 << 14;
 
 /// Parse and check a scene from its bundle; user errors name file and line or field.
 pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
+    let _loading = crate::memory::Loading::start();
     let file = bundle.scene_file.as_str();
     let text = text_of(bundle, file, file)?;
     let scene_file: SceneFile = config::parse(file, text)?;
