@@ -71,7 +71,7 @@ pub struct Bvh {
     /// The exact power of two that scales directions handed to obvhs (see the module docs).
     k: f32,
     inv_k: f32,
-    /// The CPU has AVX2: nodes are tested with [`wide::intersect_avx2`].
+    /// The CPU has AVX2 (and popcnt, lzcnt, BMI): nodes are tested with [`wide::intersect_avx2`].
     avx2: bool,
 }
 
@@ -169,7 +169,7 @@ impl Bvh {
         let cwbvh = self.cwbvh.as_ref()?;
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
-            // SAFETY: `avx2` is set only where the CPU has AVX2.
+            // SAFETY: `avx2` is set only where the CPU has AVX2 and the bit instructions.
             return unsafe { self.closest_avx2(cwbvh, origin, dir, t_max, accept) };
         }
         self.closest_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
@@ -180,9 +180,9 @@ impl Bvh {
     /// [`closest_with`](Self::closest_with) compiled for AVX2, with the 8-wide node test.
     ///
     /// # Safety
-    /// The CPU must have AVX2.
+    /// The CPU must have AVX2 and the bit instructions ([`wide::has_avx2`]).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,popcnt,lzcnt,bmi1,bmi2")]
     unsafe fn closest_avx2(
         &self,
         cwbvh: &CwBvh,
@@ -264,7 +264,7 @@ impl Bvh {
         };
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
-            // SAFETY: `avx2` is set only where the CPU has AVX2.
+            // SAFETY: `avx2` is set only where the CPU has AVX2 and the bit instructions.
             return unsafe { self.occluded_avx2(cwbvh, origin, dir, t_max, accept) };
         }
         self.occluded_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
@@ -275,9 +275,9 @@ impl Bvh {
     /// [`occluded_with`](Self::occluded_with) compiled for AVX2, with the 8-wide node test.
     ///
     /// # Safety
-    /// The CPU must have AVX2.
+    /// The CPU must have AVX2 and the bit instructions ([`wide::has_avx2`]).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,popcnt,lzcnt,bmi1,bmi2")]
     unsafe fn occluded_avx2(
         &self,
         cwbvh: &CwBvh,

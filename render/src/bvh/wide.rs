@@ -13,11 +13,17 @@ use obvhs::{cwbvh::node::CwBvhNode, ray::Ray};
 /// obvhs's lower clamp of a child's entry distance (its `cwbvh::node::EPSILON`, not public).
 const ENTRY_EPSILON: f32 = 0.0001;
 
-/// Whether this CPU can run [`intersect_avx2`].
+/// Whether this CPU can run [`intersect_avx2`] and the traversals compiled with it: AVX2, and
+/// the bit instructions every AVX2 CPU has (the traversal counts bits and finds the highest
+/// one at every step; without `popcnt` a count takes a dozen instructions).
 pub fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("popcnt")
+            && std::arch::is_x86_feature_detected!("lzcnt")
+            && std::arch::is_x86_feature_detected!("bmi1")
+            && std::arch::is_x86_feature_detected!("bmi2")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -30,9 +36,9 @@ pub fn has_avx2() -> bool {
 /// traversal priority for the ray's octant `oct_inv4`, leaf children's primitive bits below.
 ///
 /// # Safety
-/// The CPU must have AVX2 ([`has_avx2`]).
+/// The CPU must have AVX2 and the bit instructions ([`has_avx2`]).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,popcnt,lzcnt,bmi1,bmi2")]
 #[inline]
 pub unsafe fn intersect_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
     use std::arch::x86_64::*;
@@ -78,17 +84,21 @@ pub unsafe fn intersect_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 
     let tmax = _mm256_min_ps(tmax_x, _mm256_min_ps(tmax_y, tmax_z));
     let tmin = _mm256_max_ps(tmin, _mm256_set1_ps(ENTRY_EPSILON));
     let tmax = _mm256_min_ps(tmax, _mm256_set1_ps(ray.tmax));
-    let mut entered = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(tmin, tmax)) as u32;
+    let entered = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OS>(tmin, tmax));
 
+    // Each entered child's bits shifted to its place, all 8 at once, then OR-ed together.
     let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
-    let mut hit_mask = 0u32;
-    while entered != 0 {
-        let child = entered.trailing_zeros();
-        entered &= entered - 1;
-        let byte = |x: u64| ((x >> (child * 8)) as u32) & 0xff;
-        hit_mask |= byte(child_bits8) << byte(bit_index8);
-    }
-    hit_mask
+    let lanes = |x: u64| _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(x as i64));
+    let placed = _mm256_and_si256(
+        _mm256_sllv_epi32(lanes(child_bits8), lanes(bit_index8)),
+        entered,
+    );
+    let half = _mm_or_si128(
+        _mm256_castsi256_si128(placed),
+        _mm256_extracti128_si256::<1>(placed),
+    );
+    let pair = _mm_or_si128(half, _mm_shuffle_epi32::<0b01_00_11_10>(half));
+    _mm_cvtsi128_si32(_mm_or_si128(pair, _mm_shuffle_epi32::<0b10_11_00_01>(pair))) as u32
 }
 
 #[cfg(test)]
