@@ -219,6 +219,15 @@ impl From<&Triangle> for TriangleSoa {
 }
 
 impl TriangleSoa {
+    /// The triangle's box: the smallest and the largest coordinate of its vertices per axis.
+    pub fn bounds(&self) -> (Vec3A, Vec3A) {
+        let [x, y, z] = self.c;
+        (
+            Vec3A::new(x.min_element(), y.min_element(), z.min_element()),
+            Vec3A::new(x.max_element(), y.max_element(), z.max_element()),
+        )
+    }
+
     /// The same watertight test as [`Triangle::intersect`], with the same arithmetic on each
     /// vertex and edge (so the same answers), three vertices at a time. Always inlined into
     /// the traversal's leaf test (out of line it costs ~10 % of a Cornell box render).

@@ -1,33 +1,29 @@
-//! The acceleration structure: obvhs's compressed 8-wide BVH (CWBVH) over the scene's triangles,
-//! traversed with our own watertight triangle test.
+//! The acceleration structure: a BVH over the scene's triangles built by our binned SAH
+//! ([`sah`]), collapsed to 8 wide with obvhs's cost model ([`collapse`]), and traversed as a
+//! tree of float 8-wide nodes ([`node8`]) with our own watertight triangle test.
 //!
-//! Two details of obvhs matter for correctness:
-//! - its node test clamps a ray's entry distance to a fixed `1e-4` (in units of the ray's
-//!   direction) and ignores `tmin`, so geometry closer than `1e-4 |d|` to the origin would be
-//!   skipped. We hand obvhs the direction scaled by an exact power of two `k` chosen from the
-//!   scene's extent, so that clamp corresponds to `~1e-13` of the scene's size, far below the
-//!   rounding error of any coordinate; distances are converted back exactly.
-//! - its `Ray::new` replaces direction components below `f32::EPSILON` by a clamped inverse,
-//!   which would be wrong after scaling; we build the ray ourselves with exact inverses.
+//! The traversal's box test is conservative (pbrt-v4's), and hits are decided by the
+//! triangle test alone, whose `t` is conservatively positive: geometry however close to a
+//! ray's origin is found, at any scale.
 
 use std::time::Duration;
 
-use glam::{UVec2, Vec3A};
+use glam::Vec3A;
 use obvhs::{
     BvhBuildParams,
     aabb::Aabb,
     bvh2::{Bvh2, node::Bvh2Node, reinsertion::ReinsertionOptimizer},
-    cwbvh::{CwBvh, builder::build_cwbvh_from_tris, node::CwBvhNode},
+    cwbvh::{CwBvh, builder::build_cwbvh_from_tris},
     ploc::{PlocBuilder, PlocSearchDistance},
-    ray::Ray,
 };
 use rayon::prelude::*;
 
 use crate::geometry::{PreparedRay, Triangle, TriangleSoa};
+use node8::{BoxRay, Node8};
 
 mod collapse;
+mod node8;
 mod sah;
-mod wide;
 
 /// How the BVH is built (the benchmark compares them).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -63,15 +59,15 @@ pub struct Hit {
 }
 
 pub struct Bvh {
-    cwbvh: Option<CwBvh>,
+    /// The float 8-wide tree ([`node8`]); empty for a scene with no triangle.
+    nodes: Vec<Node8>,
+    /// Its depth in nodes (the traversal's stack is sized by it).
+    depth: u32,
     /// The triangles in BVH leaf order, so a leaf's primitive id indexes them directly.
     tris: Vec<TriangleSoa>,
     /// BVH order → index in the caller's slice.
     order: Vec<u32>,
-    /// The exact power of two that scales directions handed to obvhs (see the module docs).
-    k: f32,
-    inv_k: f32,
-    /// The CPU has AVX2 (and popcnt, lzcnt, BMI): nodes are tested with [`wide::intersect_avx2`].
+    /// The CPU has AVX2 (and popcnt, lzcnt, BMI): nodes are tested with [`node8::test_avx2`].
     avx2: bool,
 }
 
@@ -85,68 +81,42 @@ impl Bvh {
     }
 
     /// The BVH of an indexed mesh: triangle `t` has the vertices `positions[triangles[t][k]]`,
-    /// and a hit's `prim` is its `t`. Built with no copy of the triangles beside the BVH: obvhs
-    /// gets their boxes, which go as soon as its binary tree is built, before that tree is
-    /// collapsed into the 8-wide one; the triangles the traversal tests are gathered last, in
-    /// leaf order, once obvhs's temporary structures are gone.
+    /// and a hit's `prim` is its `t`. Built with no copy of the triangles beside the BVH: the
+    /// build gets their boxes, which go as soon as its binary tree is built, before that tree
+    /// is collapsed into the 8-wide one; the triangles the traversal tests are gathered in
+    /// leaf order once the collapse's temporary structures are gone, and the float nodes'
+    /// boxes are computed from them.
     pub fn from_mesh(positions: &[Vec3A], triangles: &[[u32; 3]], preset: BvhPreset) -> Bvh {
         let vertices = |t: &[u32; 3]| t.map(|i| positions[i as usize]);
-        let cwbvh = (!triangles.is_empty())
-            .then(|| build_cwbvh(triangles.len(), |t| vertices(&triangles[t]), preset));
-        // The scene's extent is the root's box: the union of the triangles' boxes.
-        let extent = cwbvh
-            .as_ref()
-            .map_or(0.0, |b| (b.total_aabb.max - b.total_aabb.min).max_element());
-        let exponent = if extent > 0.0 && extent.is_finite() {
-            extent.log2().floor() as i32 - 30
-        } else {
-            -30
-        };
-        let k = 2f32.powi(exponent.clamp(-120, 100));
-        let Some(mut cwbvh) = cwbvh else {
+        let Some(mut cwbvh) = (!triangles.is_empty())
+            .then(|| build_cwbvh(triangles.len(), |t| vertices(&triangles[t]), preset))
+        else {
             return Bvh {
-                cwbvh: None,
+                nodes: Vec::new(),
+                depth: 0,
                 tris: Vec::new(),
                 order: Vec::new(),
-                k,
-                inv_k: 1.0 / k,
                 avx2: false,
             };
         };
         // Traversal hands out leaf slots, never `primitive_indices`: it is our `order`.
         let order = std::mem::take(&mut cwbvh.primitive_indices);
         // Gathered on all cores (a collect keeps the order).
-        let tris = order
+        let tris: Vec<TriangleSoa> = order
             .par_iter()
             .map(|&i| {
                 let [a, b, c] = vertices(&triangles[i as usize]);
                 TriangleSoa::from(&Triangle::new(a, b, c))
             })
             .collect();
+        let (nodes, depth) = node8::from_cwbvh(&cwbvh, &tris);
+        drop(cwbvh);
         Bvh {
-            cwbvh: Some(cwbvh),
+            nodes,
+            depth,
             tris,
             order,
-            k,
-            inv_k: 1.0 / k,
-            avx2: wide::has_avx2(),
-        }
-    }
-
-    /// The ray handed to obvhs: unit direction scaled by `k`, exact inverse, no zero component.
-    fn obvhs_ray(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> Ray {
-        let tiny = 1e-20f32;
-        let d = Vec3A::new(
-            dir.x.abs().max(tiny).copysign(dir.x),
-            dir.y.abs().max(tiny).copysign(dir.y),
-            dir.z.abs().max(tiny).copysign(dir.z),
-        ) * self.k;
-        Ray {
-            origin,
-            direction: d,
-            inv_direction: d.recip(),
-            tmin: 0.0,
-            tmax: t_max * self.inv_k,
+            avx2: node8::has_avx2(),
         }
     }
 
@@ -166,77 +136,59 @@ impl Bvh {
         t_max: f32,
         accept: impl Fn(u32, [f32; 3]) -> bool,
     ) -> Option<Hit> {
-        let cwbvh = self.cwbvh.as_ref()?;
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is set only where the CPU has AVX2 and the bit instructions.
-            return unsafe { self.closest_avx2(cwbvh, origin, dir, t_max, accept) };
+            return unsafe { self.closest_avx2(origin, dir, t_max, accept) };
         }
-        self.closest_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
-            node.intersect_ray(ray, oct)
-        })
+        self.closest_with::<false>(origin, dir, t_max, accept)
     }
 
-    /// [`closest_with`](Self::closest_with) compiled for AVX2, with the 8-wide node test.
+    /// [`closest_with`](Self::closest_with) compiled for AVX2, with the AVX2 node test.
     ///
     /// # Safety
-    /// The CPU must have AVX2 and the bit instructions ([`wide::has_avx2`]).
+    /// The CPU must have AVX2 and the bit instructions ([`node8::has_avx2`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,popcnt,lzcnt,bmi1,bmi2")]
     unsafe fn closest_avx2(
         &self,
-        cwbvh: &CwBvh,
         origin: Vec3A,
         dir: Vec3A,
         t_max: f32,
         accept: impl Fn(u32, [f32; 3]) -> bool,
     ) -> Option<Hit> {
-        self.closest_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
-            // SAFETY: this runs only inside an AVX2 function.
-            unsafe { wide::intersect_avx2(node, ray, oct) }
-        })
+        self.closest_with::<true>(origin, dir, t_max, accept)
     }
 
-    /// obvhs's closest-hit traversal (its `ray_traverse`, step for step) with the node test
-    /// `node_test` and our watertight triangle test.
+    /// The closest-hit traversal ([`node8::closest`]) with the node test `node_test` and our
+    /// watertight triangle test.
     #[inline(always)]
-    fn closest_with(
+    fn closest_with<const AVX2: bool>(
         &self,
-        cwbvh: &CwBvh,
         origin: Vec3A,
         dir: Vec3A,
         t_max: f32,
         accept: impl Fn(u32, [f32; 3]) -> bool,
-        node_test: impl Fn(&CwBvhNode, &Ray, u32) -> u32,
     ) -> Option<Hit> {
         let ray = PreparedRay::new(origin, dir);
-        let (k, inv_k) = (self.k, self.inv_k);
+        let box_ray = BoxRay::new(origin, dir);
         let mut best: Option<Hit> = None;
-        let mut traverse_ray = self.obvhs_ray(origin, dir, t_max);
-        let mut state = cwbvh.new_traversal(traverse_ray.direction);
-        let mut node;
-        obvhs::traverse!(
-            cwbvh,
-            node,
-            state,
-            node_test(node, &traverse_ray, state.oct_inv4),
-            {
-                let id = state.primitive_id as usize;
-                if let Some(h) = self.tris[id].intersect(&ray, traverse_ray.tmax * k)
-                    && accept(self.order[id], h.b)
-                {
-                    let t = h.t * inv_k;
-                    if t < traverse_ray.tmax {
-                        best = Some(Hit {
-                            prim: id as u32,
-                            t: h.t,
-                            b: h.b,
-                        });
-                        traverse_ray.tmax = t;
-                    }
+        let (mut fixed, mut heap) = (node8::fixed_stack(), Vec::new());
+        let stack = node8::stack_for(self.depth, &mut fixed, &mut heap);
+        {
+            node8::closest::<AVX2>(&self.nodes, stack, t_max, &box_ray, |i, t_best| {
+                let h = self.tris[i].intersect(&ray, t_best)?;
+                if !accept(self.order[i], h.b) {
+                    return None;
                 }
-            }
-        );
+                best = Some(Hit {
+                    prim: i as u32,
+                    t: h.t,
+                    b: h.b,
+                });
+                Some(h.t)
+            })
+        }
         best.map(|h| Hit {
             prim: self.order[h.prim as usize],
             ..h
@@ -259,75 +211,51 @@ impl Bvh {
         t_max: f32,
         accept: impl Fn(u32, [f32; 3]) -> bool,
     ) -> bool {
-        let Some(cwbvh) = self.cwbvh.as_ref() else {
-            return false;
-        };
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is set only where the CPU has AVX2 and the bit instructions.
-            return unsafe { self.occluded_avx2(cwbvh, origin, dir, t_max, accept) };
+            return unsafe { self.occluded_avx2(origin, dir, t_max, accept) };
         }
-        self.occluded_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
-            node.intersect_ray(ray, oct)
-        })
+        self.occluded_with::<false>(origin, dir, t_max, accept)
     }
 
-    /// [`occluded_with`](Self::occluded_with) compiled for AVX2, with the 8-wide node test.
+    /// [`occluded_with`](Self::occluded_with) compiled for AVX2, with the AVX2 node test.
     ///
     /// # Safety
-    /// The CPU must have AVX2 and the bit instructions ([`wide::has_avx2`]).
+    /// The CPU must have AVX2 and the bit instructions ([`node8::has_avx2`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,popcnt,lzcnt,bmi1,bmi2")]
     unsafe fn occluded_avx2(
         &self,
-        cwbvh: &CwBvh,
         origin: Vec3A,
         dir: Vec3A,
         t_max: f32,
         accept: impl Fn(u32, [f32; 3]) -> bool,
     ) -> bool {
-        self.occluded_with(cwbvh, origin, dir, t_max, accept, |node, ray, oct| {
-            // SAFETY: this runs only inside an AVX2 function.
-            unsafe { wide::intersect_avx2(node, ray, oct) }
-        })
+        self.occluded_with::<true>(origin, dir, t_max, accept)
     }
 
-    /// obvhs's any-hit traversal (its `ray_traverse_miss`, step for step, negated) with the
-    /// node test `node_test` and our watertight triangle test.
+    /// The any-hit traversal ([`node8::any`]) with the node test `node_test` and our
+    /// watertight triangle test.
     #[inline(always)]
-    fn occluded_with(
+    fn occluded_with<const AVX2: bool>(
         &self,
-        cwbvh: &CwBvh,
         origin: Vec3A,
         dir: Vec3A,
         t_max: f32,
         accept: impl Fn(u32, [f32; 3]) -> bool,
-        node_test: impl Fn(&CwBvhNode, &Ray, u32) -> u32,
     ) -> bool {
         let ray = PreparedRay::new(origin, dir);
-        let k = self.k;
-        let traverse_ray = self.obvhs_ray(origin, dir, t_max);
-        let mut state = cwbvh.new_traversal(traverse_ray.direction);
-        let mut node;
-        let mut occluded = false;
-        'outer: {
-            obvhs::traverse!(
-                cwbvh,
-                node,
-                state,
-                node_test(node, &traverse_ray, state.oct_inv4),
-                {
-                    let id = state.primitive_id as usize;
-                    if let Some(h) = self.tris[id].intersect(&ray, traverse_ray.tmax * k)
-                        && accept(self.order[id], h.b)
-                    {
-                        occluded = true;
-                        break 'outer;
-                    }
-                }
-            );
+        let box_ray = BoxRay::new(origin, dir);
+        let (mut fixed, mut heap) = (node8::fixed_stack(), Vec::new());
+        let stack = node8::stack_for(self.depth, &mut fixed, &mut heap);
+        {
+            node8::any::<AVX2>(&self.nodes, stack, t_max, &box_ray, |i| {
+                self.tris[i]
+                    .intersect(&ray, t_max)
+                    .is_some_and(|h| accept(self.order[i], h.b))
+            })
         }
-        occluded
     }
 }
 
