@@ -386,17 +386,17 @@ pub fn closest<const AVX2: bool>(
     loop {
         let (mut mask, t_near) = test::<AVX2>(node, ray, t_best * scale);
         if mask != 0 && mask & (mask - 1) == 0 {
-            // One child entered: straight into it, or through its triangles to the stack.
+            // One child entered: straight into it if it is a node. (A leaf goes through the
+            // stack, so that leaves are tested in one place, which inlines.)
             let child = node.children[mask.trailing_zeros() as usize];
             if child & LEAF == 0 {
                 node = &nodes[child as usize];
                 continue;
             }
-            for i in leaf_range(child) {
-                if let Some(t) = leaf(i, t_best) {
-                    t_best = t;
-                }
-            }
+            stack[sp] = MaybeUninit::new(
+                (t_near[mask.trailing_zeros() as usize].to_bits() as u64) << 32 | child as u64,
+            );
+            sp += 1;
         } else {
             // Several: onto the stack in decreasing entry distance, the nearest on top. An
             // entry is its distance's bits above its child's, and distances are never
@@ -467,12 +467,6 @@ pub fn any<const AVX2: bool>(
             if child & LEAF == 0 {
                 node = &nodes[child as usize];
                 continue;
-            }
-            mask = 0;
-            for i in leaf_range(child) {
-                if leaf(i) {
-                    return true;
-                }
             }
         }
         while mask != 0 {
