@@ -535,7 +535,15 @@ mod tests {
                 1 => dir.y = 0.0,
                 _ => {}
             }
-            let ray = BoxRay::new(origin, dir.normalize_or(Vec3A::X));
+            let mut dir = dir.normalize_or(Vec3A::X);
+            let mut origin = origin;
+            if r % 4 == 3 {
+                // In the plane of one of the bounds, along it: a NaN slab distance.
+                let (node, slot, axis) = (r % nodes.len(), r % 8, r % 3);
+                origin[axis] = nodes[node].bounds[2 * axis + r % 2][slot];
+                dir[axis] = if r % 8 < 4 { 0.0 } else { -0.0 };
+            }
+            let ray = BoxRay::new(origin, dir);
             let t_limit = if r % 3 == 0 { 2.0 } else { f32::INFINITY };
             for node in &nodes {
                 let (mask, t) = test_portable(node, &ray, t_limit);
@@ -590,7 +598,9 @@ mod tests {
     /// the ray enters: every leaf is reached once, by both traversals, on the heap stack.
     #[test]
     fn a_tree_deeper_than_the_fixed_stack_is_traversed_on_the_heap() {
-        let depth = FIXED_STACK_DEPTH + 20;
+        // 7 entries a level: more than the fixed stack holds.
+        let depth = 60;
+        assert!(7 * depth as usize > FIXED_STACK);
         let nodes: Vec<Node8> = (0..depth)
             .map(|k| {
                 let mut node = Node8::EMPTY;
