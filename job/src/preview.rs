@@ -19,7 +19,7 @@ pub fn srgb8(linear: f64) -> u8 {
     let encoded = if v <= 0.003_130_8 {
         12.92 * v
     } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
+        1.055 * libm::pow(v, 1.0 / 2.4) - 0.055
     };
     (encoded * 255.0).round() as u8
 }

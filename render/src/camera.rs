@@ -38,7 +38,7 @@ impl Camera {
             forward,
             right,
             up,
-            tan_half: (vfov_degrees.to_radians() * 0.5).tan(),
+            tan_half: libm::tanf(vfov_degrees.to_radians() * 0.5),
             width,
             height,
         }

@@ -327,7 +327,7 @@ mod tests {
             .collect();
         assert_eq!(
             (tessera_job::ESTIMATOR_VERSION, digest.as_str()),
-            (4, "67458450c0955d19"),
+            (5, "eb57395948bc066e"),
             "the estimator's output changed: bump ESTIMATOR_VERSION and pin the new digest"
         );
     }

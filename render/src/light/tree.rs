@@ -28,9 +28,9 @@ impl Cone {
 
     /// The smallest cone (of this construction) holding both (pbrt-v4's `Union`).
     fn union(a: Cone, b: Cone) -> Cone {
-        let theta_a = a.cos_theta.clamp(-1.0, 1.0).acos();
-        let theta_b = b.cos_theta.clamp(-1.0, 1.0).acos();
-        let theta_d = a.w.dot(b.w).clamp(-1.0, 1.0).acos();
+        let theta_a = libm::acosf(a.cos_theta.clamp(-1.0, 1.0));
+        let theta_b = libm::acosf(b.cos_theta.clamp(-1.0, 1.0));
+        let theta_d = libm::acosf(a.w.dot(b.w).clamp(-1.0, 1.0));
         if (theta_d + theta_b).min(std::f32::consts::PI) <= theta_a {
             return a;
         }
@@ -49,14 +49,14 @@ impl Cone {
         let w = rotate(a.w, axis.normalize(), theta_r);
         Cone {
             w,
-            cos_theta: theta_o.cos(),
+            cos_theta: libm::cosf(theta_o),
         }
     }
 }
 
 /// Rodrigues' rotation of `v` by `angle` about the unit `axis`.
 fn rotate(v: Vec3A, axis: Vec3A, angle: f32) -> Vec3A {
-    let (s, c) = angle.sin_cos();
+    let (s, c) = libm::sincosf(angle);
     (v * c + axis.cross(v) * s + axis * axis.dot(v) * (1.0 - c)).normalize()
 }
 

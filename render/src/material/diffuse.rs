@@ -64,7 +64,8 @@ pub fn cosine_hemisphere(u: (f32, f32)) -> Vec3A {
             std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (a / b),
         )
     };
-    let (x, y) = (r * phi.cos(), r * phi.sin());
+    let (sin_phi, cos_phi) = libm::sincosf(phi);
+    let (x, y) = (r * cos_phi, r * sin_phi);
     let z = (1.0 - x * x - y * y).max(0.0).sqrt();
     Vec3A::new(x, y, z)
 }

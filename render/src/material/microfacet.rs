@@ -83,9 +83,10 @@ pub fn sample_visible_normal(wo: Vec3A, alpha: f32, u: (f32, f32)) -> Vec3A {
     // A point on the projected hemisphere: a disk, its half behind vh squeezed.
     let r = u.0.sqrt();
     let phi = 2.0 * std::f32::consts::PI * u.1;
-    let p1 = r * phi.cos();
+    let (sin_phi, cos_phi) = libm::sincosf(phi);
+    let p1 = r * cos_phi;
     let s = 0.5 * (1.0 + vh.z);
-    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * r * phi.sin();
+    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * r * sin_phi;
     let nh = t1 * p1 + t2 * p2 + vh * (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
     // Back to the α configuration.
     Vec3A::new(alpha * nh.x, alpha * nh.y, nh.z.max(1e-6)).normalize()
