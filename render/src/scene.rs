@@ -52,7 +52,6 @@ impl Scene {
     /// [`Scene::build`] from a bundle it may consume: every file but the textures is dropped
     /// before the BVH is built.
     pub fn build_owned(desc: SceneDescription, mut bundle: Bundle) -> Result<Scene, SceneError> {
-        let _loading = tessera_scene::memory::Loading::start();
         let textures: std::collections::HashSet<&str> = desc
             .materials
             .iter()

@@ -160,8 +160,8 @@ impl Bvh {
         self.closest_with::<true>(origin, dir, t_max, accept)
     }
 
-    /// The closest-hit traversal ([`node8::closest`]) with the node test `node_test` and our
-    /// watertight triangle test.
+    /// The closest-hit traversal ([`node8::closest`]) with the AVX2 node test where `AVX2`,
+    /// and our watertight triangle test.
     #[inline(always)]
     fn closest_with<const AVX2: bool>(
         &self,
@@ -175,20 +175,18 @@ impl Bvh {
         let mut best: Option<Hit> = None;
         let (mut fixed, mut heap) = (node8::fixed_stack(), Vec::new());
         let stack = node8::stack_for(self.depth, &mut fixed, &mut heap);
-        {
-            node8::closest::<AVX2>(&self.nodes, stack, t_max, &box_ray, |i, t_best| {
-                let h = self.tris[i].intersect(&ray, t_best)?;
-                if !accept(self.order[i], h.b) {
-                    return None;
-                }
-                best = Some(Hit {
-                    prim: i as u32,
-                    t: h.t,
-                    b: h.b,
-                });
-                Some(h.t)
-            })
-        }
+        node8::closest::<AVX2>(&self.nodes, stack, t_max, &box_ray, |i, t_best| {
+            let h = self.tris[i].intersect(&ray, t_best)?;
+            if !accept(self.order[i], h.b) {
+                return None;
+            }
+            best = Some(Hit {
+                prim: i as u32,
+                t: h.t,
+                b: h.b,
+            });
+            Some(h.t)
+        });
         best.map(|h| Hit {
             prim: self.order[h.prim as usize],
             ..h
@@ -235,7 +233,7 @@ impl Bvh {
         self.occluded_with::<true>(origin, dir, t_max, accept)
     }
 
-    /// The any-hit traversal ([`node8::any`]) with the node test `node_test` and our
+    /// The any-hit traversal ([`node8::any`]) with the AVX2 node test where `AVX2`, and our
     /// watertight triangle test.
     #[inline(always)]
     fn occluded_with<const AVX2: bool>(
@@ -249,13 +247,11 @@ impl Bvh {
         let box_ray = BoxRay::new(origin, dir);
         let (mut fixed, mut heap) = (node8::fixed_stack(), Vec::new());
         let stack = node8::stack_for(self.depth, &mut fixed, &mut heap);
-        {
-            node8::any::<AVX2>(&self.nodes, stack, t_max, &box_ray, |i| {
-                self.tris[i]
-                    .intersect(&ray, t_max)
-                    .is_some_and(|h| accept(self.order[i], h.b))
-            })
-        }
+        node8::any::<AVX2>(&self.nodes, stack, t_max, &box_ray, |i| {
+            self.tris[i]
+                .intersect(&ray, t_max)
+                .is_some_and(|h| accept(self.order[i], h.b))
+        })
     }
 }
 

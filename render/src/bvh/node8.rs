@@ -140,7 +140,6 @@ pub fn from_cwbvh(cwbvh: &CwBvh, tris: &[TriangleSoa]) -> (Vec<Node8>, u32) {
     unsafe {
         nodes.set_len(n);
     }
-    drop(boxes);
     (nodes, depth as u32)
 }
 
@@ -393,33 +392,27 @@ pub fn closest<const AVX2: bool>(
                 node = &nodes[child as usize];
                 continue;
             }
-            stack[sp] = MaybeUninit::new(
-                (t_near[mask.trailing_zeros() as usize].to_bits() as u64) << 32 | child as u64,
-            );
-            sp += 1;
-        } else {
-            // Several: onto the stack in decreasing entry distance, the nearest on top. An
-            // entry is its distance's bits above its child's, and distances are never
-            // negative or NaN (they start at +0), so entries compare as their distances do,
-            // ties by child.
-            let base = sp;
-            while mask != 0 {
-                let slot = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                let e = (t_near[slot].to_bits() as u64) << 32 | node.children[slot] as u64;
-                let mut j = sp;
-                while j > base {
-                    // SAFETY: entries below `sp` are written.
-                    let below = unsafe { stack[j - 1].assume_init() };
-                    if below >= e {
-                        break;
-                    }
-                    stack[j] = MaybeUninit::new(below);
-                    j -= 1;
+        }
+        // Onto the stack in decreasing entry distance, the nearest on top. An entry is its
+        // distance's bits above its child's, and distances are never negative or NaN (they
+        // start at +0), so entries compare as their distances do, ties by child.
+        let base = sp;
+        while mask != 0 {
+            let slot = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            let e = (t_near[slot].to_bits() as u64) << 32 | node.children[slot] as u64;
+            let mut j = sp;
+            while j > base {
+                // SAFETY: entries below `sp` are written.
+                let below = unsafe { stack[j - 1].assume_init() };
+                if below >= e {
+                    break;
                 }
-                stack[j] = MaybeUninit::new(e);
-                sp += 1;
+                stack[j] = MaybeUninit::new(below);
+                j -= 1;
             }
+            stack[j] = MaybeUninit::new(e);
+            sp += 1;
         }
         loop {
             if sp == 0 {
