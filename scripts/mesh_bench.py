@@ -7,10 +7,11 @@ one emitter sample with its shadow ray and one BSDF-sampled ray for MIS per samp
     scripts/mesh_bench.py --sizes 1e4 1e5 1e6 1e7 --spp 16 [--tessera target/release/tessera]
 
 Scenes come from scripts/make_mesh.py (written once into --work). Mitsuba counts no rays, so
-its Mrays/s is derived: tessera counts its rays, 1 + h per sample (the camera ray, and a shadow
-ray for the fraction h of camera rays that hit); Mitsuba's path integrator at max depth 2 also
-traces the BSDF-sampled ray at that hit (for MIS), 1 + 2h per sample, with the same h. Needs `pip install mitsuba` and Debian's
-libllvm19 (DRJIT_LIBLLVM_PATH).
+its Mrays/s ("mi*") is derived: tessera counts every ray it traces (the camera ray and, at a hit,
+the shadow ray and the BSDF-sampled ray), and Mitsuba's path integrator at max depth 2 traces
+the same rays per sample, so mi* is Mitsuba's Msamples/s times tessera's rays per sample. For
+rays per second measured directly on identical rays, see scripts/ray_bench.py. Needs `pip
+install mitsuba` and Debian's libllvm19 (DRJIT_LIBLLVM_PATH).
 """
 import argparse
 import json
@@ -31,21 +32,11 @@ def peak_rss():
     return 0
 
 
-def mitsuba_side(scene_dir, spp):
-    """Runs in a child process: load, render twice (JIT warm-up, then timed), print JSON."""
-    import time
-
-    os.environ.setdefault("DRJIT_LIBLLVM_PATH", LLVM)
-    import drjit as dr
+def mitsuba_scene(scene_dir, width, height, spp):
+    """The scene of make_mesh.py as Mitsuba 3 sees it: the same OBJ files, camera and light."""
     import mitsuba as mi
 
-    mi.set_variant("llvm_ad_rgb")
-    toml = open(os.path.join(scene_dir, "scene.toml")).read()
-    width = int(re.search(r"^width = (\d+)", toml, re.M).group(1))
-    height = int(re.search(r"^height = (\d+)", toml, re.M).group(1))
-    before = peak_rss()
-    start = time.perf_counter()
-    scene = mi.load_dict({
+    return {
         "type": "scene",
         "integrator": {"type": "path", "max_depth": 2},
         "sensor": {
@@ -69,7 +60,24 @@ def mitsuba_side(scene_dir, spp):
             "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0, 0, 0]}},
             "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [20, 20, 20]}},
         },
-    })
+    }
+
+
+def mitsuba_side(scene_dir, spp):
+    """Runs in a child process: load, render twice (JIT warm-up, then timed), print JSON."""
+    import time
+
+    os.environ.setdefault("DRJIT_LIBLLVM_PATH", LLVM)
+    import drjit as dr
+    import mitsuba as mi
+
+    mi.set_variant("llvm_ad_rgb")
+    toml = open(os.path.join(scene_dir, "scene.toml")).read()
+    width = int(re.search(r"^width = (\d+)", toml, re.M).group(1))
+    height = int(re.search(r"^height = (\d+)", toml, re.M).group(1))
+    before = peak_rss()
+    start = time.perf_counter()
+    scene = mi.load_dict(mitsuba_scene(scene_dir, width, height, spp))
     loaded = time.perf_counter() - start
     after = peak_rss()
     img = mi.render(scene, spp=spp, seed=1)
@@ -127,7 +135,7 @@ def main():
         return
     header = (f"{'triangles':>10} | {'load s':>7} {'mi':>7} | {'peak MB':>8} {'mi':>8} | "
               f"{'B/tri':>6} {'mi':>6} | {'Msamples/s':>10} {'mi':>6} | {'Mrays/s':>7} {'mi*':>6}")
-    print(f"max depth 2, {a.spp} spp, {a.threads} threads; mi* = Mitsuba's Msamples/s x (1 + 2h), h from tessera's 1 + h rays per sample")
+    print(f"max depth 2, {a.spp} spp, {a.threads} threads; mi* = Mitsuba's Msamples/s x tessera's rays per sample")
     print(header)
     print("-" * len(header))
     for size in a.sizes:
@@ -140,8 +148,7 @@ def main():
         m = json.loads(subprocess.run([sys.executable, __file__, "--spp", str(a.spp), "--mitsuba-child", d],
                                       capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
         per_tri = lambda r: (r["peak_after_load"] - r["peak_before"]) / t["triangles"]
-        hit = t["mrays_s"] / t["msamples_s"] - 1.0
-        rays_per_sample = 1.0 + 2.0 * hit
+        rays_per_sample = t["mrays_s"] / t["msamples_s"]
         print(f"{t['triangles']:>10} | {t['load_s']:>7.2f} {m['load_s']:>7.2f} | "
               f"{t['peak_after_load'] / 1e6:>8.0f} {m['peak_after_load'] / 1e6:>8.0f} | "
               f"{per_tri(t):>6.0f} {per_tri(m):>6.0f} | {t['msamples_s']:>10.3f} {m['msamples_s']:>6.3f} | "
