@@ -17,6 +17,11 @@ traces the same files with its BVH (`closest` and `occluded`), also the best of 
 Both use `--threads` threads. The hit counts are printed beside each other: they agree up to
 the rays that graze an edge or start on a surface, which the two decide differently.
 
+With `--embree1`, a second table puts tessera on one thread beside Embree 4 tracing the same
+files one ray at a time (`rtcIntersect1` / `rtcOccluded1`, through `pip install embreex`, on one
+thread, its Python loop included): how much of Mitsuba's lead is Embree's single-ray traversal
+and how much its packets.
+
 Needs `pip install mitsuba` and Debian's libllvm19 (DRJIT_LIBLLVM_PATH); build the example
 first: `cargo build --release -p tessera-render --example ray_bench`.
 """
@@ -100,6 +105,49 @@ def mitsuba_side(scene_dir, spp, rounds, threads):
     os._exit(0)
 
 
+def read_obj(path):
+    """An OBJ's vertex positions and triangles (make_mesh.py writes `v x y z` and `f a b c`)."""
+    import numpy as np
+
+    vertices, faces = [], []
+    with open(path) as f:
+        for line in f:
+            if line.startswith("v "):
+                vertices.append([float(x) for x in line.split()[1:4]])
+            elif line.startswith("f "):
+                faces.append([int(x.split("/")[0]) - 1 for x in line.split()[1:4]])
+    return np.array(vertices, np.float32).reshape(-1, 3), np.array(faces, np.int32).reshape(-1, 3)
+
+
+def embree1_side(scene_dir, rounds):
+    """Runs in a child process: Embree 4 (embreex), one ray at a time on one thread, on the
+    ray files; prints JSON."""
+    import numpy as np
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+
+    vt, ft = read_obj(os.path.join(scene_dir, "terrain.obj"))
+    vl, fl = read_obj(os.path.join(scene_dir, "light.obj"))
+    scene = rtcore_scene.EmbreeScene()
+    TriangleMesh(scene, np.concatenate([vt, vl]), np.concatenate([ft, fl + len(vt)]))
+    out = {}
+    for name, query in SETS:
+        r = np.fromfile(os.path.join(scene_dir, f"rays-{name}.f32"), "<f4").reshape(-1, 7)
+        o, d = np.ascontiguousarray(r[:, :3]), np.ascontiguousarray(r[:, 3:6])
+        t = np.ascontiguousarray(np.where(np.isinf(r[:, 6]), np.float32(1e30), r[:, 6]).astype(np.float32))
+        best = float("inf")
+        for k in range(rounds + 1):
+            start = time.perf_counter()
+            res = scene.run(o, d, dists=t, query="INTERSECT" if query == "closest" else "OCCLUDED")
+            if k > 0:
+                best = min(best, time.perf_counter() - start)
+        hits = int((res >= 0).sum()) if query == "closest" else int((res != -1).sum())
+        out[name] = {"rays": len(r), "seconds": best, "hits": hits}
+    print(json.dumps(out))
+    sys.stdout.flush()
+    os._exit(0)
+
+
 def tessera_side(binary, scene_dir, path, query, threads, rounds):
     line = subprocess.run([binary, os.path.join(scene_dir, "scene.toml"), path, query, str(threads), str(rounds)],
                           capture_output=True, text=True, check=True).stdout
@@ -115,16 +163,22 @@ def main():
     ap.add_argument("--threads", type=int, default=os.cpu_count())
     ap.add_argument("--ray-bench", default=os.path.join(HERE, "..", "target", "release", "examples", "ray_bench"))
     ap.add_argument("--work", default="/tmp/tessera-meshes")
+    ap.add_argument("--embree1", action="store_true", help="also compare one thread against Embree's single rays")
     ap.add_argument("--mitsuba-child", help=argparse.SUPPRESS)
+    ap.add_argument("--embree1-child", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.mitsuba_child:
         mitsuba_side(a.mitsuba_child, a.spp, a.rounds, a.threads)
+        return
+    if a.embree1_child:
+        embree1_side(a.embree1_child, a.rounds)
         return
     print(f"{a.spp} camera rays per pixel, {a.threads} threads, best of {a.rounds} rounds")
     header = (f"{'triangles':>10} {'rays':>6} | {'count':>8} | {'Mrays/s':>8} {'mi':>8} {'ratio':>6} | "
               f"{'hits':>8} {'mi':>8}")
     print(header)
     print("-" * len(header))
+    single = []
     for size in a.sizes:
         d = os.path.join(a.work, size)
         if not os.path.exists(os.path.join(d, "scene.toml")):
@@ -138,6 +192,21 @@ def main():
             ours, theirs = t["rays"] / t["seconds"] / 1e6, m[name]["rays"] / m[name]["seconds"] / 1e6
             print(f"{size:>10} {name:>6} | {t['rays']:>8} | {ours:>8.2f} {theirs:>8.2f} {ours / theirs:>6.2f} | "
                   f"{t['hits']:>8} {m[name]['hits']:>8}", flush=True)
+        if a.embree1:
+            single.append((size, d, m))
+    if a.embree1:
+        print(f"\none thread each; e1 = Embree 4 one ray at a time (embreex), best of {a.rounds} rounds")
+        print(f"{'triangles':>10} {'rays':>6} | {'count':>8} | {'Mrays/s':>8} {'e1':>8} {'ratio':>6} | "
+              f"{'hits':>8} {'e1':>8}")
+        print("-" * len(header))
+        for size, d, m in single:
+            e = json.loads(subprocess.run([sys.executable, __file__, "--rounds", str(a.rounds), "--embree1-child", d],
+                                          capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
+            for name, query in SETS:
+                t = tessera_side(a.ray_bench, d, m[name]["path"], query, 1, a.rounds)
+                ours, theirs = t["rays"] / t["seconds"] / 1e6, e[name]["rays"] / e[name]["seconds"] / 1e6
+                print(f"{size:>10} {name:>6} | {t['rays']:>8} | {ours:>8.2f} {theirs:>8.2f} {ours / theirs:>6.2f} | "
+                      f"{t['hits']:>8} {e[name]['hits']:>8}", flush=True)
 
 
 if __name__ == "__main__":
