@@ -62,20 +62,16 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let threads: usize = args
-        .get(4)
-        .map_or(Ok(0), |s| s.parse())
-        .unwrap_or_else(|e| {
-            eprintln!("THREADS: {e}");
-            std::process::exit(2)
-        });
-    let rounds: usize = args
-        .get(5)
-        .map_or(Ok(5), |s| s.parse())
-        .unwrap_or_else(|e| {
-            eprintln!("ROUNDS: {e}");
-            std::process::exit(2)
-        });
+    // An optional count: argument `k`, or `default` where it is left out.
+    let count = |k: usize, name: &str, default: usize| -> usize {
+        args.get(k)
+            .map_or(Ok(default), |s| s.parse())
+            .unwrap_or_else(|e| {
+                eprintln!("{name}: {e}");
+                std::process::exit(2)
+            })
+    };
+    let (threads, rounds) = (count(4, "THREADS", 0), count(5, "ROUNDS", 5));
     let fail = |e: String| -> ! {
         eprintln!("{e}");
         std::process::exit(1)
