@@ -155,6 +155,28 @@ def tessera_side(binary, scene_dir, path, query, threads, rounds):
     return {"rays": int(f[2]), "seconds": float(f[4]), "hits": int(f[8])}
 
 
+def child(*args):
+    """This script run with `args` in a child process: the JSON of its last line."""
+    out = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True, check=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def print_header(peer):
+    header = (f"{'triangles':>10} {'rays':>6} | {'count':>8} | {'Mrays/s':>8} {peer:>8} {'ratio':>6} | "
+              f"{'hits':>8} {peer:>8}")
+    print(header)
+    print("-" * len(header))
+
+
+def compare(a, size, scene_dir, mitsuba, peer, threads):
+    """One row per ray set: tessera on `threads` threads against `peer`'s results."""
+    for name, query in SETS:
+        t = tessera_side(a.ray_bench, scene_dir, mitsuba[name]["path"], query, threads, a.rounds)
+        ours, theirs = t["rays"] / t["seconds"] / 1e6, peer[name]["rays"] / peer[name]["seconds"] / 1e6
+        print(f"{size:>10} {name:>6} | {t['rays']:>8} | {ours:>8.2f} {theirs:>8.2f} {ours / theirs:>6.2f} | "
+              f"{t['hits']:>8} {peer[name]['hits']:>8}", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", nargs="+", default=["1e4", "1e5", "1e6", "1e7"])
@@ -174,39 +196,21 @@ def main():
         embree1_side(a.embree1_child, a.rounds)
         return
     print(f"{a.spp} camera rays per pixel, {a.threads} threads, best of {a.rounds} rounds")
-    header = (f"{'triangles':>10} {'rays':>6} | {'count':>8} | {'Mrays/s':>8} {'mi':>8} {'ratio':>6} | "
-              f"{'hits':>8} {'mi':>8}")
-    print(header)
-    print("-" * len(header))
-    single = []
+    print_header("mi")
+    measured = []
     for size in a.sizes:
         d = os.path.join(a.work, size)
         if not os.path.exists(os.path.join(d, "scene.toml")):
             subprocess.run([sys.executable, os.path.join(HERE, "make_mesh.py"), "--triangles", str(int(float(size))),
                             d], check=True, stdout=subprocess.DEVNULL)
-        m = json.loads(subprocess.run([sys.executable, __file__, "--spp", str(a.spp), "--rounds", str(a.rounds),
-                                       "--threads", str(a.threads), "--mitsuba-child", d],
-                                      capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
-        for name, query in SETS:
-            t = tessera_side(a.ray_bench, d, m[name]["path"], query, a.threads, a.rounds)
-            ours, theirs = t["rays"] / t["seconds"] / 1e6, m[name]["rays"] / m[name]["seconds"] / 1e6
-            print(f"{size:>10} {name:>6} | {t['rays']:>8} | {ours:>8.2f} {theirs:>8.2f} {ours / theirs:>6.2f} | "
-                  f"{t['hits']:>8} {m[name]['hits']:>8}", flush=True)
-        if a.embree1:
-            single.append((size, d, m))
+        m = child("--spp", str(a.spp), "--rounds", str(a.rounds), "--threads", str(a.threads), "--mitsuba-child", d)
+        compare(a, size, d, m, m, a.threads)
+        measured.append((size, d, m))
     if a.embree1:
         print(f"\none thread each; e1 = Embree 4 one ray at a time (embreex), best of {a.rounds} rounds")
-        print(f"{'triangles':>10} {'rays':>6} | {'count':>8} | {'Mrays/s':>8} {'e1':>8} {'ratio':>6} | "
-              f"{'hits':>8} {'e1':>8}")
-        print("-" * len(header))
-        for size, d, m in single:
-            e = json.loads(subprocess.run([sys.executable, __file__, "--rounds", str(a.rounds), "--embree1-child", d],
-                                          capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
-            for name, query in SETS:
-                t = tessera_side(a.ray_bench, d, m[name]["path"], query, 1, a.rounds)
-                ours, theirs = t["rays"] / t["seconds"] / 1e6, e[name]["rays"] / e[name]["seconds"] / 1e6
-                print(f"{size:>10} {name:>6} | {t['rays']:>8} | {ours:>8.2f} {theirs:>8.2f} {ours / theirs:>6.2f} | "
-                      f"{t['hits']:>8} {e[name]['hits']:>8}", flush=True)
+        print_header("e1")
+        for size, d, m in measured:
+            compare(a, size, d, m, child("--rounds", str(a.rounds), "--embree1-child", d), 1)
 
 
 if __name__ == "__main__":

@@ -212,6 +212,16 @@ impl BoxRay {
             far: [near[0] ^ 1, near[1] ^ 1, near[2] ^ 1],
         }
     }
+
+    /// `slab(axis, bound)` for the bound each axis enters at, then for the one it leaves at:
+    /// the slab distances both node tests compute (one child at a time or 8 at once).
+    #[inline(always)]
+    fn slabs<T>(&self, slab: impl Fn(usize, usize) -> T) -> ([T; 3], [T; 3]) {
+        (
+            std::array::from_fn(|a| slab(a, self.near[a])),
+            std::array::from_fn(|a| slab(a, self.far[a])),
+        )
+    }
 }
 
 /// `a > b ? a : b` and `a < b ? a : b`: what `maxps`/`minps` compute lane by lane (NaN and
@@ -233,18 +243,8 @@ pub fn test_portable(node: &Node8, ray: &BoxRay, t_limit: f32) -> (u32, [f32; 8]
     let mut mask = 0;
     let mut t_near = [0.0f32; 8];
     for (i, t_near) in t_near.iter_mut().enumerate() {
-        let slab =
-            |a: usize, which: usize| (node.bounds[which][i] - ray.origin[a]) * ray.inv_dir[a];
-        let (nx, ny, nz) = (
-            slab(0, ray.near[0]),
-            slab(1, ray.near[1]),
-            slab(2, ray.near[2]),
-        );
-        let (fx, fy, fz) = (
-            slab(0, ray.far[0]),
-            slab(1, ray.far[1]),
-            slab(2, ray.far[2]),
-        );
+        let ([nx, ny, nz], [fx, fy, fz]) =
+            ray.slabs(|a, which| (node.bounds[which][i] - ray.origin[a]) * ray.inv_dir[a]);
         // Each slab's distance is the first operand, so a NaN one is passed over.
         let t0 = max_ps(nx, max_ps(ny, max_ps(nz, 0.0)));
         let t1 = min_ps(
@@ -269,22 +269,12 @@ pub unsafe fn test_avx2(node: &Node8, ray: &BoxRay, t_limit: f32) -> (u32, [f32;
     // SAFETY: `which` is one of a `BoxRay`'s `near` and `far`, all below 6, and the load
     // reads the 8 aligned floats of that bound array.
     let load = |which: usize| unsafe { _mm256_load_ps(node.bounds.get_unchecked(which).as_ptr()) };
-    let slab = |a: usize, which: usize| {
+    let ([nx, ny, nz], [fx, fy, fz]) = ray.slabs(|a, which| {
         _mm256_mul_ps(
             _mm256_sub_ps(load(which), _mm256_set1_ps(ray.origin[a])),
             _mm256_set1_ps(ray.inv_dir[a]),
         )
-    };
-    let (nx, ny, nz) = (
-        slab(0, ray.near[0]),
-        slab(1, ray.near[1]),
-        slab(2, ray.near[2]),
-    );
-    let (fx, fy, fz) = (
-        slab(0, ray.far[0]),
-        slab(1, ray.far[1]),
-        slab(2, ray.far[2]),
-    );
+    });
     let t0 = _mm256_max_ps(
         nx,
         _mm256_max_ps(ny, _mm256_max_ps(nz, _mm256_setzero_ps())),
@@ -341,6 +331,18 @@ fn leaf_range(child: u32) -> std::ops::Range<usize> {
     first..first + ((child & !LEAF) >> COUNT_SHIFT) as usize
 }
 
+/// Where the ray enters one child of `node` only (`mask`) and it is a node, that node: both
+/// traversals go straight into it. (A lone leaf goes through the stack, so that leaves are
+/// tested in one place, which inlines.)
+#[inline(always)]
+fn lone_inner_child(node: &Node8, mask: u32) -> Option<u32> {
+    if mask == 0 || mask & (mask - 1) != 0 {
+        return None;
+    }
+    let child = node.children[mask.trailing_zeros() as usize];
+    (child & LEAF == 0).then_some(child)
+}
+
 /// A traversal stack for a tree of `depth` levels: `fixed` (on the thread's stack) up to
 /// [`FIXED_STACK_DEPTH`] levels, `heap` beyond.
 #[inline(always)]
@@ -384,14 +386,9 @@ pub fn closest<const AVX2: bool>(
     let mut node = &nodes[0];
     loop {
         let (mut mask, t_near) = test::<AVX2>(node, ray, t_best * scale);
-        if mask != 0 && mask & (mask - 1) == 0 {
-            // One child entered: straight into it if it is a node. (A leaf goes through the
-            // stack, so that leaves are tested in one place, which inlines.)
-            let child = node.children[mask.trailing_zeros() as usize];
-            if child & LEAF == 0 {
-                node = &nodes[child as usize];
-                continue;
-            }
+        if let Some(child) = lone_inner_child(node, mask) {
+            node = &nodes[child as usize];
+            continue;
         }
         // Onto the stack in decreasing entry distance, the nearest on top. An entry is its
         // distance's bits above its child's, and distances are never negative or NaN (they
@@ -455,12 +452,9 @@ pub fn any<const AVX2: bool>(
     let mut node = &nodes[0];
     loop {
         let (mut mask, _) = test::<AVX2>(node, ray, t_limit);
-        if mask != 0 && mask & (mask - 1) == 0 {
-            let child = node.children[mask.trailing_zeros() as usize];
-            if child & LEAF == 0 {
-                node = &nodes[child as usize];
-                continue;
-            }
+        if let Some(child) = lone_inner_child(node, mask) {
+            node = &nodes[child as usize];
+            continue;
         }
         while mask != 0 {
             let slot = mask.trailing_zeros() as usize;
