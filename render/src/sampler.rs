@@ -106,15 +106,17 @@ fn scrambled_dim0(i: u32, seed: u32) -> u32 {
     laine_karras_permutation(i, seed).reverse_bits()
 }
 
-/// `SOBOL_DIM1_BYTES` with every entry bit-reversed: looking them up gives
-/// `sobol_dim1(i).reverse_bits()` directly (reversal is linear over XOR).
-const SOBOL_DIM1_BYTES_REVERSED: [[u32; 256]; 4] = {
-    let mut t = SOBOL_DIM1_BYTES;
+/// `SOBOL_DIM1_OF_REVERSED[k][b]`: the table that gives `sobol_dim1(i).reverse_bits()` from the
+/// bytes of `j = i.reverse_bits()` (byte `k` of `j` is byte `3 − k` of `i` reversed; reversal is
+/// linear over XOR). The 2D request gets its shuffled index in this reversed form first, so the
+/// second dimension's lookups need not wait for the reversal the first one needs.
+const SOBOL_DIM1_OF_REVERSED: [[u32; 256]; 4] = {
+    let mut t = [[0u32; 256]; 4];
     let mut k = 0;
     while k < 4 {
         let mut b = 0;
         while b < 256 {
-            t[k][b] = t[k][b].reverse_bits();
+            t[k][b] = SOBOL_DIM1_BYTES[3 - k][(b as u8).reverse_bits() as usize].reverse_bits();
             b += 1;
         }
         k += 1;
@@ -122,15 +124,25 @@ const SOBOL_DIM1_BYTES_REVERSED: [[u32; 256]; 4] = {
     t
 };
 
-/// `owen_scramble(sobol_dim1(i), seed)` with one bit reversal instead of three.
+/// `sobol_dim1(i).reverse_bits()` from `j = i.reverse_bits()`.
 #[inline]
-fn scrambled_dim1(i: u32, seed: u32) -> u32 {
-    let b = i.to_le_bytes();
-    let reversed = SOBOL_DIM1_BYTES_REVERSED[0][b[0] as usize]
-        ^ SOBOL_DIM1_BYTES_REVERSED[1][b[1] as usize]
-        ^ SOBOL_DIM1_BYTES_REVERSED[2][b[2] as usize]
-        ^ SOBOL_DIM1_BYTES_REVERSED[3][b[3] as usize];
-    laine_karras_permutation(reversed, seed).reverse_bits()
+fn sobol_dim1_reversed_of_reversed(j: u32) -> u32 {
+    let b = j.to_le_bytes();
+    SOBOL_DIM1_OF_REVERSED[0][b[0] as usize]
+        ^ SOBOL_DIM1_OF_REVERSED[1][b[1] as usize]
+        ^ SOBOL_DIM1_OF_REVERSED[2][b[2] as usize]
+        ^ SOBOL_DIM1_OF_REVERSED[3][b[3] as usize]
+}
+
+/// `(owen_scramble(sobol_dim0(i), seed_x), owen_scramble(sobol_dim1(i), seed_y))` from
+/// `j = i.reverse_bits()`, with the two final bit reversals done as one 64-bit reversal.
+#[inline]
+fn scrambled_dims_01(j: u32, seed_x: u32, seed_y: u32) -> (u32, u32) {
+    let x = laine_karras_permutation(j.reverse_bits(), seed_x);
+    let y = laine_karras_permutation(sobol_dim1_reversed_of_reversed(j), seed_y);
+    // Reversing `y · 2³² + x` puts `x` reversed in the high half, `y` reversed in the low one.
+    let both = ((y as u64) << 32 | x as u64).reverse_bits();
+    ((both >> 32) as u32, both as u32)
 }
 
 /// The stream of one sample of one pixel. Dimensions are consumed in call order; the
@@ -138,21 +150,23 @@ fn scrambled_dim1(i: u32, seed: u32) -> u32 {
 #[derive(Clone, Debug)]
 pub struct Sampler {
     kind: SamplerKind,
-    /// Hash of (seed, pixel): every dimension's numbers derive from it.
+    /// Hash of (seed, pixel) for `sobol`, of (seed, pixel, index) for `independent`: every
+    /// dimension's numbers derive from it.
     base: u64,
-    index: u32,
-    /// `index.reverse_bits()`, computed once for all dimensions.
+    /// `index.reverse_bits()` (what `sobol` scrambles), computed once for all dimensions.
     index_reversed: u32,
     dimension: u32,
 }
 
 impl Sampler {
     pub fn new(kind: SamplerKind, seed: u64, pixel: u64, index: u32) -> Self {
-        let base = mix64(mix64(seed ^ 0x9e37_79b9_7f4a_7c15) ^ pixel);
+        let mut base = mix64(mix64(seed ^ 0x9e37_79b9_7f4a_7c15) ^ pixel);
+        if kind == SamplerKind::Independent {
+            base = mix64(base ^ (index as u64).wrapping_mul(0xd1b5_4a32_d192_ed03));
+        }
         Sampler {
             kind,
             base,
-            index,
             index_reversed: index.reverse_bits(),
             dimension: 0,
         }
@@ -187,9 +201,7 @@ impl Sampler {
     fn hash_at(&self, d: u32) -> u64 {
         let d = d as u64;
         match self.kind {
-            SamplerKind::Independent => mix64(
-                mix64(self.base ^ (self.index as u64).wrapping_mul(0xd1b5_4a32_d192_ed03)) ^ d,
-            ),
+            SamplerKind::Independent => mix64(self.base ^ d),
             SamplerKind::Sobol => mix64(self.base ^ d.wrapping_mul(0xaf25_1af3_b0f0_25b5)),
         }
     }
@@ -200,7 +212,13 @@ impl Sampler {
     /// dimensions, which otherwise would all follow the same point order.
     #[inline]
     fn shuffled_index(&self, seed: u32) -> u32 {
-        laine_karras_permutation(self.index_reversed, seed).reverse_bits()
+        self.shuffled_index_reversed(seed).reverse_bits()
+    }
+
+    /// [`shuffled_index`](Self::shuffled_index) bit-reversed (the scramble's own output).
+    #[inline]
+    fn shuffled_index_reversed(&self, seed: u32) -> u32 {
+        laine_karras_permutation(self.index_reversed, seed)
     }
 
     /// One number in [0, 1).
@@ -246,12 +264,10 @@ impl Sampler {
         match self.kind {
             SamplerKind::Independent => (to_unit(h as u32), to_unit((h >> 32) as u32)),
             SamplerKind::Sobol => {
-                let i = self.shuffled_index((h >> 32) as u32);
+                let j = self.shuffled_index_reversed((h >> 32) as u32);
                 let seed_y = (h.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 32) as u32;
-                (
-                    to_unit(scrambled_dim0(i, h as u32)),
-                    to_unit(scrambled_dim1(i, seed_y)),
-                )
+                let (x, y) = scrambled_dims_01(j, h as u32, seed_y);
+                (to_unit(x), to_unit(y))
             }
         }
     }
@@ -295,9 +311,21 @@ mod tests {
 
     #[test]
     fn shortcuts_equal_the_plain_owen_scrambles() {
-        for (i, seed) in [(0u32, 1u32), (5, 77), (1234, 0xdead_beef), (u32::MAX, 3)] {
+        let fixed = [(0u32, 1u32), (5, 77), (1234, 0xdead_beef), (u32::MAX, 3)];
+        let hashed = (0..4096u64).map(|k| {
+            let h = mix64(k);
+            (h as u32, (h >> 32) as u32)
+        });
+        for (i, seed) in fixed.into_iter().chain(hashed) {
             assert_eq!(scrambled_dim0(i, seed), owen_scramble(sobol_dim0(i), seed));
-            assert_eq!(scrambled_dim1(i, seed), owen_scramble(sobol_dim1(i), seed));
+            let seed_y = seed.wrapping_mul(0x2545_f491);
+            assert_eq!(
+                scrambled_dims_01(i.reverse_bits(), seed, seed_y),
+                (
+                    owen_scramble(sobol_dim0(i), seed),
+                    owen_scramble(sobol_dim1(i), seed_y)
+                )
+            );
             let s = Sampler::new(SamplerKind::Sobol, 0, 0, i);
             assert_eq!(s.shuffled_index(seed), owen_scramble(i, seed));
         }
