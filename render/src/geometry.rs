@@ -7,7 +7,7 @@
 //! misses both of its triangles, and a conservative bound on the rounding error of the hit point
 //! so that a ray leaving a surface never hits that surface again, at any scene scale.
 
-use glam::{Vec3A, Vec3Swizzles};
+use glam::Vec3A;
 
 /// `γ(n) = n ε / (1 − n ε)`, with `ε` half an ulp of 1: the bound on the relative rounding error
 /// of `n` chained floating-point operations (pbrt-v4, section 6.8).
@@ -63,13 +63,13 @@ pub struct PreparedRay {
     pub origin: Vec3A,
     pub direction: Vec3A,
     /// The origin's coordinates in the permuted order (kx, ky, kz).
-    origin_permuted: [f32; 3],
-    kx: usize,
-    ky: usize,
-    kz: usize,
-    sx: f32,
-    sy: f32,
-    sz: f32,
+    pub(crate) origin_permuted: [f32; 3],
+    pub(crate) kx: usize,
+    pub(crate) ky: usize,
+    pub(crate) kz: usize,
+    pub(crate) sx: f32,
+    pub(crate) sy: f32,
+    pub(crate) sz: f32,
 }
 
 impl PreparedRay {
@@ -197,73 +197,7 @@ impl Triangle {
     }
 }
 
-/// A triangle stored coordinate by coordinate (`c[axis]` holds that coordinate of the three
-/// vertices), so the watertight test transforms all three vertices in one SIMD operation each.
-/// The BVH keeps its triangles in this form.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TriangleSoa {
-    c: [Vec3A; 3],
-}
-
-impl From<&Triangle> for TriangleSoa {
-    fn from(t: &Triangle) -> Self {
-        let [a, b, c] = t.p;
-        TriangleSoa {
-            c: [
-                Vec3A::new(a.x, b.x, c.x),
-                Vec3A::new(a.y, b.y, c.y),
-                Vec3A::new(a.z, b.z, c.z),
-            ],
-        }
-    }
-}
-
-impl TriangleSoa {
-    /// The triangle's box: the smallest and the largest coordinate of its vertices per axis.
-    pub fn bounds(&self) -> (Vec3A, Vec3A) {
-        let [x, y, z] = self.c;
-        (
-            Vec3A::new(x.min_element(), y.min_element(), z.min_element()),
-            Vec3A::new(x.max_element(), y.max_element(), z.max_element()),
-        )
-    }
-
-    /// The same watertight test as [`Triangle::intersect`], with the same arithmetic on each
-    /// vertex and edge (so the same answers), three vertices at a time. Always inlined into
-    /// the traversal's leaf test (out of line it costs ~10 % of a Cornell box render).
-    #[inline(always)]
-    pub fn intersect(&self, ray: &PreparedRay, t_max: f32) -> Option<TriangleHit> {
-        let [ox, oy, oz] = ray.origin_permuted;
-        let x = self.c[ray.kx] - Vec3A::splat(ox);
-        let y = self.c[ray.ky] - Vec3A::splat(oy);
-        let z = self.c[ray.kz] - Vec3A::splat(oz);
-        let px = x + Vec3A::splat(ray.sx) * z;
-        let py = y + Vec3A::splat(ray.sy) * z;
-        // (e0, e1, e2) = a.x b.y − a.y b.x with a = (p1, p2, p0), b = (p2, p0, p1).
-        let (ax, ay, bx, by) = (px.yzx(), py.yzx(), px.zxy(), py.zxy());
-        let mut e = ax * by - ay * bx;
-        if e.cmpeq(Vec3A::ZERO).any() {
-            let edge_f64 = |ax: f32, by: f32, ay: f32, bx: f32| -> f32 {
-                (ax as f64 * by as f64 - ay as f64 * bx as f64) as f32
-            };
-            e = Vec3A::new(
-                edge_f64(ax.x, by.x, ay.x, bx.x),
-                edge_f64(ax.y, by.y, ay.y, bx.y),
-                edge_f64(ax.z, by.z, ay.z, bx.z),
-            );
-        }
-        let zs = z * ray.sz;
-        hit_from_edges(
-            [e.x, e.y, e.z],
-            [zs.x, zs.y, zs.z],
-            px.abs().max_element(),
-            py.abs().max_element(),
-            t_max,
-        )
-    }
-}
-
-/// The end of the watertight test, shared by both layouts: from the edge functions `e`, the
+/// The end of the watertight test (the BVH's leaf blocks repeat it lane by lane): from the edge functions `e`, the
 /// vertices' scaled z in ray space and the largest |x|, |y| of the transformed vertices, the
 /// hit with `0 < t < t_max` — `t` conservatively positive given the rounding error of
 /// everything before it (pbrt-v4, section 6.8.7) — or `None`.
@@ -365,37 +299,6 @@ mod tests {
     }
 
     #[test]
-    fn soa_test_gives_the_same_answers() {
-        let mut seed = 1u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 40) as f32) / (1u64 << 24) as f32 - 0.5
-        };
-        for _ in 0..20000 {
-            let tri = Triangle::new(
-                vec3a(next(), next(), next()),
-                vec3a(next(), next(), next()),
-                vec3a(next(), next(), next()),
-            );
-            let ray = PreparedRay::new(
-                vec3a(next(), next(), next()) * 3.0,
-                vec3a(next(), next(), next()),
-            );
-            let t_max = if next() > 0.0 {
-                f32::INFINITY
-            } else {
-                next() + 0.5
-            };
-            assert_eq!(
-                tri.intersect(&ray, t_max),
-                TriangleSoa::from(&tri).intersect(&ray, t_max)
-            );
-        }
-    }
-
-    #[test]
     fn shared_edge_is_watertight() {
         // Two triangles sharing the diagonal of a square; rays aimed exactly at the diagonal.
         let a = vec3a(0.1, 0.3, 0.0);
@@ -411,16 +314,6 @@ mod tests {
             let ray = PreparedRay::new(origin, target - origin);
             let hit = t1.intersect(&ray, f32::INFINITY).is_some()
                 || t2.intersect(&ray, f32::INFINITY).is_some();
-            let hit_soa = TriangleSoa::from(&t1)
-                .intersect(&ray, f32::INFINITY)
-                .is_some()
-                || TriangleSoa::from(&t2)
-                    .intersect(&ray, f32::INFINITY)
-                    .is_some();
-            assert!(
-                hit_soa,
-                "SoA: ray through the shared edge at s = {s} leaked"
-            );
             assert!(hit, "ray through the shared edge at s = {s} leaked");
         }
     }

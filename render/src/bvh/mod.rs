@@ -1,6 +1,7 @@
 //! The acceleration structure: a BVH over the scene's triangles built by our binned SAH
 //! ([`sah`]), collapsed to 8 wide with obvhs's cost model ([`collapse`]), and traversed as a
-//! tree of float 8-wide nodes ([`node8`]) with our own watertight triangle test.
+//! tree of float 8-wide nodes ([`node8`]) with our own watertight triangle test, run on a
+//! leaf's triangles at once ([`leaf`]).
 //!
 //! The traversal's box test is conservative (pbrt-v4's), and hits are decided by the
 //! triangle test alone, whose `t` is conservatively positive: geometry however close to a
@@ -18,10 +19,12 @@ use obvhs::{
 };
 use rayon::prelude::*;
 
-use crate::geometry::{PreparedRay, Triangle, TriangleSoa};
+use crate::geometry::{PreparedRay, Triangle};
+use leaf::TriangleBlock;
 use node8::{BoxRay, Node8};
 
 mod collapse;
+mod leaf;
 mod node8;
 mod sah;
 
@@ -63,8 +66,8 @@ pub struct Bvh {
     nodes: Vec<Node8>,
     /// Its depth in nodes (the traversal's stack is sized by it).
     depth: u32,
-    /// The triangles in BVH leaf order, so a leaf's primitive id indexes them directly.
-    tris: Vec<TriangleSoa>,
+    /// The leaves' triangles, a block a leaf ([`leaf`]), in the order the nodes hold them.
+    blocks: Vec<TriangleBlock>,
     /// BVH order → index in the caller's slice.
     order: Vec<u32>,
     /// The CPU has AVX2 (and popcnt, lzcnt, BMI): nodes are tested with [`node8::test_avx2`].
@@ -94,27 +97,44 @@ impl Bvh {
             return Bvh {
                 nodes: Vec::new(),
                 depth: 0,
-                tris: Vec::new(),
+                blocks: Vec::new(),
                 order: Vec::new(),
                 avx2: false,
             };
         };
         // Traversal hands out leaf slots, never `primitive_indices`: it is our `order`.
         let order = std::mem::take(&mut cwbvh.primitive_indices);
-        // Gathered on all cores (a collect keeps the order).
-        let tris: Vec<TriangleSoa> = order
-            .par_iter()
-            .map(|&i| {
-                let [a, b, c] = vertices(&triangles[i as usize]);
-                TriangleSoa::from(&Triangle::new(a, b, c))
+        // The leaves in leaf order, and their blocks gathered on all cores (a collect keeps the
+        // order): the only copy of the triangles the traversal tests.
+        let mut leaves: Vec<(u32, u32)> = cwbvh
+            .nodes
+            .iter()
+            .flat_map(|node| {
+                (0..8)
+                    .filter(|&slot| !node.is_child_empty(slot) && node.is_leaf(slot))
+                    .map(|slot| node.child_primitives(slot))
             })
             .collect();
-        let (nodes, depth) = node8::from_cwbvh(&cwbvh, &tris);
+        leaves.par_sort_unstable();
+        let blocks: Vec<TriangleBlock> = leaves
+            .par_iter()
+            .map(|&(first, count)| {
+                let tri = |lane: u32| vertices(&triangles[order[(first + lane) as usize] as usize]);
+                let mut tris = [tri(0); 3];
+                for lane in 1..count {
+                    tris[lane as usize] = tri(lane);
+                }
+                TriangleBlock::new(&tris[..count as usize], first)
+            })
+            .collect();
+        let firsts: Vec<u32> = leaves.iter().map(|&(first, _)| first).collect();
+        drop(leaves);
+        let (nodes, depth) = node8::from_cwbvh(&cwbvh, &blocks, &firsts);
         drop(cwbvh);
         Bvh {
             nodes,
             depth,
-            tris,
+            blocks,
             order,
             avx2: node8::has_avx2(),
         }
@@ -175,17 +195,30 @@ impl Bvh {
         let mut best: Option<Hit> = None;
         let (mut fixed, mut heap) = (node8::fixed_stack(), Vec::new());
         let stack = node8::stack_for(self.depth, &mut fixed, &mut heap);
-        node8::closest::<AVX2>(&self.nodes, stack, t_max, &box_ray, |i, t_best| {
-            let h = self.tris[i].intersect(&ray, t_best)?;
-            if !accept(self.order[i], h.b) {
-                return None;
+        node8::closest::<AVX2>(&self.nodes, stack, t_max, &box_ray, |b, count, t_leaf| {
+            let block = &self.blocks[b];
+            let hits = block.intersect(&ray, t_leaf, count);
+            let (mut mask, mut found) = (hits.mask, None::<f32>);
+            while mask != 0 {
+                let k = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                // The first lane was tested against the range it has now.
+                if found.is_some_and(|t_best| !hits.within(k, t_best)) {
+                    continue;
+                }
+                let (t, b) = hits.hit(k);
+                let i = block.first() as usize + k;
+                if !accept(self.order[i], b) {
+                    continue;
+                }
+                best = Some(Hit {
+                    prim: i as u32,
+                    t,
+                    b,
+                });
+                found = Some(t);
             }
-            best = Some(Hit {
-                prim: i as u32,
-                t: h.t,
-                b: h.b,
-            });
-            Some(h.t)
+            found
         });
         best.map(|h| Hit {
             prim: self.order[h.prim as usize],
@@ -247,10 +280,18 @@ impl Bvh {
         let box_ray = BoxRay::new(origin, dir);
         let (mut fixed, mut heap) = (node8::fixed_stack(), Vec::new());
         let stack = node8::stack_for(self.depth, &mut fixed, &mut heap);
-        node8::any::<AVX2>(&self.nodes, stack, t_max, &box_ray, |i| {
-            self.tris[i]
-                .intersect(&ray, t_max)
-                .is_some_and(|h| accept(self.order[i], h.b))
+        node8::any::<AVX2>(&self.nodes, stack, t_max, &box_ray, |b, count| {
+            let block = &self.blocks[b];
+            let hits = block.intersect(&ray, t_max, count);
+            let mut mask = hits.mask;
+            while mask != 0 {
+                let k = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                if accept(self.order[block.first() as usize + k], hits.hit(k).1) {
+                    return true;
+                }
+            }
+            false
         })
     }
 }

@@ -26,10 +26,12 @@ use glam::Vec3A;
 use obvhs::cwbvh::CwBvh;
 use rayon::prelude::*;
 
-use crate::geometry::{TriangleSoa, gamma};
+use super::leaf::TriangleBlock;
+use crate::geometry::gamma;
 
-/// A child slot's reference: an inner node's index, or `LEAF | count << COUNT_SHIFT | first`
-/// for `count` triangles from `first` (in leaf order). An empty slot is a leaf of none.
+/// A child slot's reference: an inner node's index, or `LEAF | count << COUNT_SHIFT | block`
+/// for the leaf of `count` triangles in block `block` ([`TriangleBlock`]). An empty slot is a
+/// leaf of none.
 const LEAF: u32 = 1 << 31;
 const COUNT_SHIFT: u32 = 26;
 const FIRST_MASK: u32 = (1 << COUNT_SHIFT) - 1;
@@ -72,12 +74,13 @@ impl Node8 {
     }
 }
 
-/// The float tree of `cwbvh`, whose leaves index `tris` (its triangles in leaf order), and its
-/// depth in nodes. The nodes are laid out level by level from the root (a node's inner
+/// The float tree of `cwbvh` and its depth in nodes. Its leaves are `blocks`, one a CWBVH
+/// leaf in leaf order (`firsts[k]`: block `k`'s first triangle in leaf order), and a leaf
+/// reference counts from its block's index. The nodes are laid out level by level from the root (a node's inner
 /// children next to each other in the level below), and each level's boxes are computed on
 /// all cores from the level below it, the deepest first. What a node holds does not depend on
 /// the thread count.
-pub fn from_cwbvh(cwbvh: &CwBvh, tris: &[TriangleSoa]) -> (Vec<Node8>, u32) {
+pub fn from_cwbvh(cwbvh: &CwBvh, blocks: &[TriangleBlock], firsts: &[u32]) -> (Vec<Node8>, u32) {
     let n = cwbvh.nodes.len();
     if n == 0 {
         return (Vec::new(), 0);
@@ -126,7 +129,7 @@ pub fn from_cwbvh(cwbvh: &CwBvh, tris: &[TriangleSoa]) -> (Vec<Node8>, u32) {
                 .zip(this_boxes)
                 .zip(&order[start..end])
                 .for_each(|((out, union), &old)| {
-                    let (node, b) = node8_of(&cwbvh.nodes[old as usize], tris, |c| {
+                    let (node, b) = node8_of(&cwbvh.nodes[old as usize], blocks, firsts, |c| {
                         let c = new_index[c as usize];
                         (c, below[c as usize - end])
                     });
@@ -144,11 +147,13 @@ pub fn from_cwbvh(cwbvh: &CwBvh, tris: &[TriangleSoa]) -> (Vec<Node8>, u32) {
 }
 
 /// The float node of CWBVH node `node` and the union of its children's boxes: leaf
-/// children's boxes from their triangles in `tris`, inner children's index and box from
+/// children's boxes from their triangles in `blocks` (the block of the leaf whose first
+/// triangle is `firsts[k]` is `blocks[k]`), inner children's index and box from
 /// `inner(index in the CWBVH)`.
 fn node8_of(
     node: &obvhs::cwbvh::node::CwBvhNode,
-    tris: &[TriangleSoa],
+    blocks: &[TriangleBlock],
+    firsts: &[u32],
     inner: impl Fn(u32) -> (u32, (Vec3A, Vec3A)),
 ) -> (Node8, (Vec3A, Vec3A)) {
     let mut out = Node8::EMPTY;
@@ -159,14 +164,12 @@ fn node8_of(
         }
         let (lo, hi, child) = if node.is_leaf(slot) {
             let (first, count) = node.child_primitives(slot);
-            let (mut lo, mut hi) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
-            for t in &tris[first as usize..(first + count) as usize] {
-                let (a, b) = t.bounds();
-                lo = lo.min(a);
-                hi = hi.max(b);
-            }
-            assert!(first <= FIRST_MASK && count < 32, "leaf {first}+{count}");
-            (lo, hi, LEAF | count << COUNT_SHIFT | first)
+            let block = firsts
+                .binary_search(&first)
+                .expect("every CWBVH leaf has a block") as u32;
+            let (lo, hi) = blocks[block as usize].bounds(count as usize);
+            assert!(block <= FIRST_MASK && count <= 3, "leaf {block}: {count}");
+            (lo, hi, LEAF | count << COUNT_SHIFT | block)
         } else {
             let (c, (lo, hi)) = inner(node.child_node_index(slot));
             (lo, hi, c)
@@ -324,11 +327,13 @@ fn test<const AVX2: bool>(node: &Node8, ray: &BoxRay, t_limit: f32) -> (u32, [f3
     test_portable(node, ray, t_limit)
 }
 
-/// The leaf triangles `first..first + count` of a leaf reference.
+/// The block and the triangle count of a leaf reference.
 #[inline(always)]
-fn leaf_range(child: u32) -> std::ops::Range<usize> {
-    let first = (child & FIRST_MASK) as usize;
-    first..first + ((child & !LEAF) >> COUNT_SHIFT) as usize
+fn leaf_block(child: u32) -> (usize, usize) {
+    (
+        (child & FIRST_MASK) as usize,
+        ((child & !LEAF) >> COUNT_SHIFT) as usize,
+    )
 }
 
 /// Where the ray enters one child of `node` only (`mask`) and it is a node, that node: both
@@ -365,8 +370,9 @@ pub fn fixed_stack() -> [MaybeUninit<u64>; FIXED_STACK] {
     [MaybeUninit::uninit(); FIXED_STACK]
 }
 
-/// Closest-hit traversal from the root: `leaf(i, t_best)` tests leaf triangle `i` against the
-/// range `(0, t_best)` and returns the new closest distance if it is a (closer) hit. Children
+/// Closest-hit traversal from the root: `leaf(block, count, t_best)` tests the `count`
+/// triangles of leaf block `block` against the range `(0, t_best)` and returns the new
+/// closest distance if one is a (closer) hit. Children
 /// are visited nearest entry first; one entered beyond `t_best` (enlarged like an exit) is
 /// skipped. Returns nothing: `leaf` keeps the hit.
 #[inline(always)]
@@ -375,7 +381,7 @@ pub fn closest<const AVX2: bool>(
     stack: &mut [MaybeUninit<u64>],
     t_max: f32,
     ray: &BoxRay,
-    mut leaf: impl FnMut(usize, f32) -> Option<f32>,
+    mut leaf: impl FnMut(usize, usize, f32) -> Option<f32>,
 ) {
     if nodes.is_empty() {
         return;
@@ -426,23 +432,23 @@ pub fn closest<const AVX2: bool>(
                 node = &nodes[child as usize];
                 break;
             }
-            for i in leaf_range(child) {
-                if let Some(t) = leaf(i, t_best) {
-                    t_best = t;
-                }
+            let (block, count) = leaf_block(child);
+            if let Some(t) = leaf(block, count, t_best) {
+                t_best = t;
             }
         }
     }
 }
 
-/// Any-hit traversal from the root over the range `(0, t_max)`: true as soon as `leaf(i)` is.
+/// Any-hit traversal from the root over the range `(0, t_max)`: true as soon as
+/// `leaf(block, count)` (the `count` triangles of leaf block `block`) is.
 #[inline(always)]
 pub fn any<const AVX2: bool>(
     nodes: &[Node8],
     stack: &mut [MaybeUninit<u64>],
     t_max: f32,
     ray: &BoxRay,
-    mut leaf: impl FnMut(usize) -> bool,
+    mut leaf: impl FnMut(usize, usize) -> bool,
 ) -> bool {
     if nodes.is_empty() {
         return false;
@@ -473,10 +479,9 @@ pub fn any<const AVX2: bool>(
                 node = &nodes[child as usize];
                 break;
             }
-            for i in leaf_range(child) {
-                if leaf(i) {
-                    return true;
-                }
+            let (block, count) = leaf_block(child);
+            if leaf(block, count) {
+                return true;
             }
         }
     }
@@ -611,8 +616,9 @@ mod tests {
         let stack = stack_for(depth, &mut fixed, &mut heap);
         assert!(stack.len() > FIXED_STACK);
         let mut seen = Vec::new();
-        closest::<false>(&nodes, stack, f32::INFINITY, &ray, |i, _| {
-            seen.push(i);
+        closest::<false>(&nodes, stack, f32::INFINITY, &ray, |block, count, _| {
+            assert_eq!(count, 1);
+            seen.push(block);
             None
         });
         seen.sort();
@@ -621,8 +627,8 @@ mod tests {
             .collect();
         assert_eq!(seen, expected);
         let mut count = 0;
-        assert!(!any::<false>(&nodes, stack, f32::INFINITY, &ray, |_| {
-            count += 1;
+        assert!(!any::<false>(&nodes, stack, f32::INFINITY, &ray, |_, n| {
+            count += n;
             false
         }));
         assert_eq!(count, expected.len());
