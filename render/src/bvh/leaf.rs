@@ -93,20 +93,16 @@ impl TriangleBlock {
         self.f[27].to_bits()
     }
 
-    /// The block's box: the smallest and largest coordinate per axis of the vertices of its
-    /// first `count` triangles.
-    pub fn bounds(&self, count: usize) -> (Vec3A, Vec3A) {
-        let (mut lo, mut hi) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
-        for axis in 0..3 {
-            for v in 0..3 {
-                for lane in 0..count {
-                    let x = self.f[3 * (3 * axis + v) + lane];
-                    lo[axis] = lo[axis].min(x);
-                    hi[axis] = hi[axis].max(x);
-                }
-            }
-        }
-        (lo, hi)
+    /// The block's box: the smallest and largest coordinate per axis of its triangles'
+    /// vertices (empty lanes repeat the first triangle, so all three lanes count).
+    pub fn bounds(&self) -> (Vec3A, Vec3A) {
+        let axis = |a: usize| {
+            let (v0, v1, v2) = (self.lanes(a, 0), self.lanes(a, 1), self.lanes(a, 2));
+            let (lo, hi) = (v0.min(v1).min(v2), v0.max(v1).max(v2));
+            (lo.x.min(lo.y).min(lo.z), hi.x.max(hi.y).max(hi.z))
+        };
+        let ((x0, x1), (y0, y1), (z0, z1)) = (axis(0), axis(1), axis(2));
+        (Vec3A::new(x0, y0, z0), Vec3A::new(x1, y1, z1))
     }
 
     /// Axis `axis` of vertex `v` of every lane.
@@ -251,6 +247,10 @@ mod tests {
             let tris: Vec<[Vec3A; 3]> = (0..count).map(|_| tri(&mut v)).collect();
             let block = TriangleBlock::new(&tris, 7);
             assert_eq!(block.first(), 7);
+            let corners = tris.iter().flatten();
+            let lo = corners.clone().fold(Vec3A::INFINITY, |a, &c| a.min(c));
+            let hi = corners.fold(Vec3A::NEG_INFINITY, |a, &c| a.max(c));
+            assert_eq!(block.bounds(), (lo, hi), "case {case}: the block's box");
             let (origin, dir) = if grid {
                 let axis = case % 9 / 3;
                 let mut o = v(2.0).map(|x| x.round());

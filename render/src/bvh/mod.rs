@@ -17,7 +17,6 @@ use obvhs::{
     cwbvh::{CwBvh, builder::build_cwbvh_from_tris},
     ploc::{PlocBuilder, PlocSearchDistance},
 };
-use rayon::prelude::*;
 
 use crate::geometry::{PreparedRay, Triangle};
 use leaf::TriangleBlock;
@@ -86,9 +85,9 @@ impl Bvh {
     /// The BVH of an indexed mesh: triangle `t` has the vertices `positions[triangles[t][k]]`,
     /// and a hit's `prim` is its `t`. Built with no copy of the triangles beside the BVH: the
     /// build gets their boxes, which go as soon as its binary tree is built, before that tree
-    /// is collapsed into the 8-wide one; the triangles the traversal tests are gathered in
-    /// leaf order once the collapse's temporary structures are gone, and the float nodes'
-    /// boxes are computed from them.
+    /// is collapsed into the 8-wide one; the triangles the traversal tests are gathered into
+    /// their leaves' blocks once the collapse's temporary structures are gone, and the float
+    /// nodes' boxes are computed from them.
     pub fn from_mesh(positions: &[Vec3A], triangles: &[[u32; 3]], preset: BvhPreset) -> Bvh {
         let vertices = |t: &[u32; 3]| t.map(|i| positions[i as usize]);
         let Some(mut cwbvh) = (!triangles.is_empty())
@@ -104,32 +103,15 @@ impl Bvh {
         };
         // Traversal hands out leaf slots, never `primitive_indices`: it is our `order`.
         let order = std::mem::take(&mut cwbvh.primitive_indices);
-        // The leaves in leaf order, and their blocks gathered on all cores (a collect keeps the
-        // order): the only copy of the triangles the traversal tests.
-        let mut leaves: Vec<(u32, u32)> = cwbvh
-            .nodes
-            .iter()
-            .flat_map(|node| {
-                (0..8)
-                    .filter(|&slot| !node.is_child_empty(slot) && node.is_leaf(slot))
-                    .map(|slot| node.child_primitives(slot))
-            })
-            .collect();
-        leaves.par_sort_unstable();
-        let blocks: Vec<TriangleBlock> = leaves
-            .par_iter()
-            .map(|&(first, count)| {
-                let tri = |lane: u32| vertices(&triangles[order[(first + lane) as usize] as usize]);
-                let mut tris = [tri(0); 3];
-                for lane in 1..count {
-                    tris[lane as usize] = tri(lane);
-                }
-                TriangleBlock::new(&tris[..count as usize], first)
-            })
-            .collect();
-        let firsts: Vec<u32> = leaves.iter().map(|&(first, _)| first).collect();
-        drop(leaves);
-        let (nodes, depth) = node8::from_cwbvh(&cwbvh, &blocks, &firsts);
+        // The leaves' blocks are the only copy of the triangles the traversal tests.
+        let (nodes, blocks, depth) = node8::from_cwbvh(&cwbvh, |first, count| {
+            let tri = |lane: u32| vertices(&triangles[order[(first + lane) as usize] as usize]);
+            let mut tris = [tri(0); 3];
+            for lane in 1..count {
+                tris[lane as usize] = tri(lane);
+            }
+            TriangleBlock::new(&tris[..count as usize], first)
+        });
         drop(cwbvh);
         Bvh {
             nodes,

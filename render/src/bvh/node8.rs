@@ -74,16 +74,19 @@ impl Node8 {
     }
 }
 
-/// The float tree of `cwbvh` and its depth in nodes. Its leaves are `blocks`, one a CWBVH
-/// leaf in leaf order (`firsts[k]`: block `k`'s first triangle in leaf order), and a leaf
-/// reference counts from its block's index. The nodes are laid out level by level from the root (a node's inner
-/// children next to each other in the level below), and each level's boxes are computed on
-/// all cores from the level below it, the deepest first. What a node holds does not depend on
-/// the thread count.
-pub fn from_cwbvh(cwbvh: &CwBvh, blocks: &[TriangleBlock], firsts: &[u32]) -> (Vec<Node8>, u32) {
+/// The float tree of `cwbvh`, its leaves' blocks and its depth in nodes. `block(first,
+/// count)` makes the block of the leaf of `count` triangles from `first` in leaf order. The
+/// nodes are laid out level by level from the root (a node's inner children next to each
+/// other in the level below), the blocks in the order of the nodes that hold them, and each
+/// level's boxes are computed on all cores from the level below it, the deepest first. What a
+/// node holds does not depend on the thread count.
+pub fn from_cwbvh(
+    cwbvh: &CwBvh,
+    block: impl Fn(u32, u32) -> TriangleBlock + Sync,
+) -> (Vec<Node8>, Vec<TriangleBlock>, u32) {
     let n = cwbvh.nodes.len();
     if n == 0 {
-        return (Vec::new(), 0);
+        return (Vec::new(), Vec::new(), 0);
     }
     // The CWBVH's nodes in level order, and where each level starts in it.
     let mut order: Vec<u32> = Vec::with_capacity(n);
@@ -110,6 +113,29 @@ pub fn from_cwbvh(cwbvh: &CwBvh, blocks: &[TriangleBlock], firsts: &[u32]) -> (V
     for (k, &old) in order.iter().enumerate() {
         new_index[old as usize] = k as u32;
     }
+    // The leaves in the order of their nodes, each node's first block, and the blocks,
+    // gathered on all cores (a collect keeps the order).
+    let mut first_block = Vec::with_capacity(n);
+    let mut leaves: Vec<(u32, u32)> = Vec::new();
+    for &old in &order {
+        first_block.push(leaves.len() as u32);
+        let node = &cwbvh.nodes[old as usize];
+        for slot in 0..8 {
+            if !node.is_child_empty(slot) && node.is_leaf(slot) {
+                leaves.push(node.child_primitives(slot));
+            }
+        }
+    }
+    assert!(
+        leaves.len() <= FIRST_MASK as usize + 1,
+        "{} leaves",
+        leaves.len()
+    );
+    let blocks: Vec<TriangleBlock> = leaves
+        .par_iter()
+        .map(|&(first, count)| block(first, count))
+        .collect();
+    drop(leaves);
     // Every node and box is written once, by the pass over its level, on all cores (and the
     // pages are first touched there too).
     let mut nodes: Vec<Node8> = Vec::with_capacity(n);
@@ -128,8 +154,10 @@ pub fn from_cwbvh(cwbvh: &CwBvh, blocks: &[TriangleBlock], firsts: &[u32]) -> (V
                 .par_iter_mut()
                 .zip(this_boxes)
                 .zip(&order[start..end])
-                .for_each(|((out, union), &old)| {
-                    let (node, b) = node8_of(&cwbvh.nodes[old as usize], blocks, firsts, |c| {
+                .zip(start..end)
+                .for_each(|(((out, union), &old), k)| {
+                    let first = first_block[k] as usize;
+                    let (node, b) = node8_of(&cwbvh.nodes[old as usize], &blocks, first, |c| {
                         let c = new_index[c as usize];
                         (c, below[c as usize - end])
                     });
@@ -143,33 +171,31 @@ pub fn from_cwbvh(cwbvh: &CwBvh, blocks: &[TriangleBlock], firsts: &[u32]) -> (V
     unsafe {
         nodes.set_len(n);
     }
-    (nodes, depth as u32)
+    (nodes, blocks, depth as u32)
 }
 
 /// The float node of CWBVH node `node` and the union of its children's boxes: leaf
-/// children's boxes from their triangles in `blocks` (the block of the leaf whose first
-/// triangle is `firsts[k]` is `blocks[k]`), inner children's index and box from
-/// `inner(index in the CWBVH)`.
+/// children's boxes from their triangles, in `blocks` from `first_block` on in slot order,
+/// inner children's index and box from `inner(index in the CWBVH)`.
 fn node8_of(
     node: &obvhs::cwbvh::node::CwBvhNode,
     blocks: &[TriangleBlock],
-    firsts: &[u32],
+    first_block: usize,
     inner: impl Fn(u32) -> (u32, (Vec3A, Vec3A)),
 ) -> (Node8, (Vec3A, Vec3A)) {
     let mut out = Node8::EMPTY;
     let (mut lo_all, mut hi_all) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
+    let mut block = first_block as u32;
     for slot in 0..8 {
         if node.is_child_empty(slot) {
             continue;
         }
         let (lo, hi, child) = if node.is_leaf(slot) {
-            let (first, count) = node.child_primitives(slot);
-            let block = firsts
-                .binary_search(&first)
-                .expect("every CWBVH leaf has a block") as u32;
-            let (lo, hi) = blocks[block as usize].bounds(count as usize);
-            assert!(block <= FIRST_MASK && count <= 3, "leaf {block}: {count}");
-            (lo, hi, LEAF | count << COUNT_SHIFT | block)
+            let (_, count) = node.child_primitives(slot);
+            let (lo, hi) = blocks[block as usize].bounds();
+            assert!(count <= 3, "a leaf of {count}");
+            block += 1;
+            (lo, hi, LEAF | count << COUNT_SHIFT | (block - 1))
         } else {
             let (c, (lo, hi)) = inner(node.child_node_index(slot));
             (lo, hi, c)
