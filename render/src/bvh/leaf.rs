@@ -11,8 +11,6 @@
 
 use glam::{BVec4A, Vec3A, Vec4};
 
-#[cfg(doc)]
-use crate::geometry::Triangle;
 use crate::geometry::{PreparedRay, gamma};
 
 /// A leaf's triangles in lanes (module doc).

@@ -34,7 +34,7 @@ use crate::geometry::gamma;
 /// leaf of none.
 const LEAF: u32 = 1 << 31;
 const COUNT_SHIFT: u32 = 26;
-const FIRST_MASK: u32 = (1 << COUNT_SHIFT) - 1;
+const BLOCK_MASK: u32 = (1 << COUNT_SHIFT) - 1;
 const EMPTY: u32 = LEAF;
 
 /// Stack entries the traversal keeps without allocating; enough for trees of
@@ -127,7 +127,7 @@ pub fn from_cwbvh(
         }
     }
     assert!(
-        leaves.len() <= FIRST_MASK as usize + 1,
+        leaves.len() <= BLOCK_MASK as usize + 1,
         "{} leaves",
         leaves.len()
     );
@@ -192,10 +192,11 @@ fn node8_of(
         }
         let (lo, hi, child) = if node.is_leaf(slot) {
             let (_, count) = node.child_primitives(slot);
-            let (lo, hi) = blocks[block as usize].bounds();
             assert!(count <= 3, "a leaf of {count}");
+            let (lo, hi) = blocks[block as usize].bounds();
+            let child = LEAF | count << COUNT_SHIFT | block;
             block += 1;
-            (lo, hi, LEAF | count << COUNT_SHIFT | (block - 1))
+            (lo, hi, child)
         } else {
             let (c, (lo, hi)) = inner(node.child_node_index(slot));
             (lo, hi, c)
@@ -357,7 +358,7 @@ fn test<const AVX2: bool>(node: &Node8, ray: &BoxRay, t_limit: f32) -> (u32, [f3
 #[inline(always)]
 fn leaf_block(child: u32) -> (usize, usize) {
     (
-        (child & FIRST_MASK) as usize,
+        (child & BLOCK_MASK) as usize,
         ((child & !LEAF) >> COUNT_SHIFT) as usize,
     )
 }
