@@ -90,14 +90,21 @@ const SOBOL_DIM1_BYTES: [[u32; 256]; 4] = {
     t
 };
 
+/// The XOR of `table[k][byte k of x]` over the four bytes of `x`: a linear map over GF(2)
+/// applied a byte at a time.
+#[inline]
+fn by_bytes(table: &[[u32; 256]; 4], x: u32) -> u32 {
+    let b = x.to_le_bytes();
+    table[0][b[0] as usize]
+        ^ table[1][b[1] as usize]
+        ^ table[2][b[2] as usize]
+        ^ table[3][b[3] as usize]
+}
+
 /// Second Sobol dimension of index `i`, as 32-bit fixed point.
 #[inline]
 pub fn sobol_dim1(i: u32) -> u32 {
-    let b = i.to_le_bytes();
-    SOBOL_DIM1_BYTES[0][b[0] as usize]
-        ^ SOBOL_DIM1_BYTES[1][b[1] as usize]
-        ^ SOBOL_DIM1_BYTES[2][b[2] as usize]
-        ^ SOBOL_DIM1_BYTES[3][b[3] as usize]
+    by_bytes(&SOBOL_DIM1_BYTES, i)
 }
 
 /// `owen_scramble(sobol_dim0(i), seed)`, with the two bit reversals that cancel removed.
@@ -127,11 +134,7 @@ const SOBOL_DIM1_OF_REVERSED: [[u32; 256]; 4] = {
 /// `sobol_dim1(i).reverse_bits()` from `j = i.reverse_bits()`.
 #[inline]
 fn sobol_dim1_reversed_of_reversed(j: u32) -> u32 {
-    let b = j.to_le_bytes();
-    SOBOL_DIM1_OF_REVERSED[0][b[0] as usize]
-        ^ SOBOL_DIM1_OF_REVERSED[1][b[1] as usize]
-        ^ SOBOL_DIM1_OF_REVERSED[2][b[2] as usize]
-        ^ SOBOL_DIM1_OF_REVERSED[3][b[3] as usize]
+    by_bytes(&SOBOL_DIM1_OF_REVERSED, j)
 }
 
 /// `(owen_scramble(sobol_dim0(i), seed_x), owen_scramble(sobol_dim1(i), seed_y))` from
