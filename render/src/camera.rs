@@ -6,6 +6,7 @@
 
 use glam::Vec3A;
 use tessera_scene::CameraSpec;
+use tessera_scene::unfused::cross;
 
 #[derive(Clone, Debug)]
 pub struct Camera {
@@ -31,8 +32,8 @@ impl Camera {
         height: u32,
     ) -> Camera {
         let forward = (target - eye).normalize();
-        let right = forward.cross(up).normalize();
-        let up = right.cross(forward);
+        let right = cross(forward, up).normalize();
+        let up = cross(right, forward);
         Camera {
             eye,
             forward,

@@ -8,6 +8,7 @@
 //! so that a ray leaving a surface never hits that surface again, at any scene scale.
 
 use glam::Vec3A;
+use tessera_scene::unfused::cross;
 
 /// `γ(n) = n ε / (1 − n ε)`, with `ε` half an ulp of 1: the bound on the relative rounding error
 /// of `n` chained floating-point operations (pbrt-v4, section 6.8).
@@ -115,7 +116,7 @@ impl Triangle {
     /// `(b − a) × (c − a)`: its direction is the geometric normal, its length twice the area.
     #[inline]
     pub fn cross(&self) -> Vec3A {
-        (self.p[1] - self.p[0]).cross(self.p[2] - self.p[0])
+        cross(self.p[1] - self.p[0], self.p[2] - self.p[0])
     }
 
     pub fn area(&self) -> f32 {

@@ -189,6 +189,6 @@ impl SceneDescription {
 /// (c − a)` has zero or non-finite length. The same arithmetic as the renderer's geometric
 /// normal, so every triangle kept has one.
 pub fn is_degenerate([a, b, c]: [Vec3A; 3]) -> bool {
-    let len = (b - a).cross(c - a).length();
+    let len = crate::unfused::cross(b - a, c - a).length();
     !(len > 0.0 && len.is_finite())
 }

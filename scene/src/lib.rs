@@ -18,6 +18,7 @@ mod load;
 pub mod memory;
 mod mtl;
 mod obj;
+pub mod unfused;
 
 pub use config::{MAX_FILM_SIDE, MAX_PIXELS, MAX_TRIANGLES};
 pub use description::{

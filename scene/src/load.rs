@@ -116,7 +116,9 @@ fn camera(file: &str, s: &SceneFile) -> Result<CameraSpec, SceneError> {
             "[camera].target: must differ from [camera].eye",
         ));
     }
-    if !(up.length() > 0.0) || forward.normalize().cross(up.normalize()).length() < 1e-6 {
+    if !(up.length() > 0.0)
+        || crate::unfused::cross(forward.normalize(), up.normalize()).length() < 1e-6
+    {
         return Err(SceneError::new(
             file,
             "[camera].up: must be non-zero and not parallel to target − eye",

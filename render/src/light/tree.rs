@@ -7,6 +7,7 @@
 //! conservative), which keeps the estimator unbiased.
 
 use glam::Vec3A;
+use tessera_scene::unfused::cross;
 
 use super::emitter::Emitter;
 use super::sampler::{LightChoice, LightSampler};
@@ -42,7 +43,7 @@ impl Cone {
             return Cone::entire();
         }
         let theta_r = theta_o - theta_a;
-        let axis = a.w.cross(b.w);
+        let axis = cross(a.w, b.w);
         if axis.length_squared() == 0.0 {
             return Cone::entire();
         }
@@ -57,7 +58,7 @@ impl Cone {
 /// Rodrigues' rotation of `v` by `angle` about the unit `axis`.
 fn rotate(v: Vec3A, axis: Vec3A, angle: f32) -> Vec3A {
     let (s, c) = libm::sincosf(angle);
-    (v * c + axis.cross(v) * s + axis * axis.dot(v) * (1.0 - c)).normalize()
+    (v * c + cross(axis, v) * s + axis * axis.dot(v) * (1.0 - c)).normalize()
 }
 
 /// Bounds of a set of one-sided Lambertian emitters.

@@ -4,6 +4,7 @@
 //! (z along the normal).
 
 use glam::Vec3A;
+use tessera_scene::unfused::cross;
 
 /// `D(wm)`: the density of microfacet normals, per unit projected area.
 #[inline]
@@ -79,7 +80,7 @@ pub fn sample_visible_normal(wo: Vec3A, alpha: f32, u: (f32, f32)) -> Vec3A {
     } else {
         Vec3A::X
     };
-    let t2 = vh.cross(t1);
+    let t2 = cross(vh, t1);
     // A point on the projected hemisphere: a disk, its half behind vh squeezed.
     let r = u.0.sqrt();
     let phi = 2.0 * std::f32::consts::PI * u.1;
