@@ -184,19 +184,20 @@ impl Bvh {
             while mask != 0 {
                 let k = mask.trailing_zeros() as usize;
                 mask &= mask - 1;
-                // The first lane was tested against the range it has now.
+                // Until a lane of this leaf is hit, the range is the one the block was tested
+                // with; after, a later lane is checked against the closer hit.
                 if found.is_some_and(|t_best| !hits.within(k, t_best)) {
                     continue;
                 }
-                let (t, b) = hits.hit(k);
+                let (t, barycentrics) = hits.hit(k);
                 let i = block.first() as usize + k;
-                if !accept(self.order[i], b) {
+                if !accept(self.order[i], barycentrics) {
                     continue;
                 }
                 best = Some(Hit {
                     prim: i as u32,
                     t,
-                    b,
+                    b: barycentrics,
                 });
                 found = Some(t);
             }
