@@ -163,7 +163,11 @@ fn a_farm_across_namespaces_survives_faults_and_gives_the_same_bytes() {
     };
     let dir = TempDir::new("multihost");
     self_signed_tls(dir.path(), &["10.77.0.10", "10.77.0.1"]);
-    let spp = "768";
+    // Enough work that the job outlasts host 2's 20 s outage by far. With 768 spp the other
+    // two workers could nearly finish it meanwhile: once (CI, 2026-12-18) host 2's worker
+    // rejoined only after the job was complete, waited for the coordinator that had gone, as
+    // a farm worker does, and the test timed out.
+    let spp = "1536";
     let coordinator_args = [
         "coordinator",
         "--listen",
