@@ -218,12 +218,8 @@ fn hit_from_edges(
     if det == 0.0 {
         return None;
     }
-    // Scaled distance, compared with the range without dividing.
     let t_scaled = e0 * z[0] + e1 * z[1] + e2 * z[2];
-    if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
-        return None;
-    }
-    if det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det) {
+    if !scaled_distance_in_range(t_scaled, det, t_max) {
         return None;
     }
     let inv_det = 1.0 / det;
@@ -243,6 +239,17 @@ fn hit_from_edges(
         t,
         b: [e0 * inv_det, e1 * inv_det, e2 * inv_det],
     })
+}
+
+/// Whether the scaled distance `t_scaled = t · det` of a hit (`det ≠ 0`) lies in `(0, t_max)`,
+/// compared without dividing: the watertight test's range check (the leaf blocks' too, for a
+/// range that has shrunk since a block was tested).
+#[inline]
+pub(crate) fn scaled_distance_in_range(t_scaled: f32, det: f32, t_max: f32) -> bool {
+    if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
+        return false;
+    }
+    !(det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det))
 }
 
 /// Move a ray origin `p` (with coordinate error bound `p_error`) off its surface (unit normal

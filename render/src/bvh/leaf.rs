@@ -11,7 +11,7 @@
 
 use glam::{BVec4A, Vec3A, Vec4};
 
-use crate::geometry::{PreparedRay, gamma};
+use crate::geometry::{PreparedRay, gamma, scaled_distance_in_range};
 
 /// A leaf's triangles in lanes (module doc).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -26,7 +26,7 @@ pub struct TriangleBlock {
 /// far).
 #[derive(Clone, Copy, Debug)]
 pub struct BlockHits {
-    pub mask: u32,
+    mask: u32,
     t: Vec4,
     b: [Vec4; 3],
     t_scaled: Vec4,
@@ -54,14 +54,20 @@ impl BlockHits {
     /// depend on the range) on the lane's values.
     #[inline(always)]
     pub fn within(&self, k: usize, t_max: f32) -> bool {
-        let (t_scaled, det) = (self.t_scaled[k], self.det[k]);
-        if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {
-            return false;
-        }
-        if det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det) {
-            return false;
-        }
-        self.t[k] < t_max
+        scaled_distance_in_range(self.t_scaled[k], self.det[k], t_max) && self.t[k] < t_max
+    }
+
+    /// The lanes hit, in order.
+    #[inline(always)]
+    pub fn lanes(&self) -> impl Iterator<Item = usize> {
+        let mut mask = self.mask;
+        std::iter::from_fn(move || {
+            (mask != 0).then(|| {
+                let k = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                k
+            })
+        })
     }
 }
 

@@ -180,10 +180,8 @@ impl Bvh {
         node8::closest::<AVX2>(&self.nodes, stack, t_max, &box_ray, |b, count, t_leaf| {
             let block = &self.blocks[b];
             let hits = block.intersect(&ray, t_leaf, count);
-            let (mut mask, mut found) = (hits.mask, None::<f32>);
-            while mask != 0 {
-                let k = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
+            let mut found = None::<f32>;
+            for k in hits.lanes() {
                 // Until a lane of this leaf is hit, the range is the one the block was tested
                 // with; after, a later lane is checked against the closer hit.
                 if found.is_some_and(|t_best| !hits.within(k, t_best)) {
@@ -266,15 +264,8 @@ impl Bvh {
         node8::any::<AVX2>(&self.nodes, stack, t_max, &box_ray, |b, count| {
             let block = &self.blocks[b];
             let hits = block.intersect(&ray, t_max, count);
-            let mut mask = hits.mask;
-            while mask != 0 {
-                let k = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                if accept(self.order[block.first() as usize + k], hits.hit(k).1) {
-                    return true;
-                }
-            }
-            false
+            hits.lanes()
+                .any(|k| accept(self.order[block.first() as usize + k], hits.hit(k).1))
         })
     }
 }

@@ -156,7 +156,7 @@ pub fn from_cwbvh(
                 .zip(&order[start..end])
                 .zip(start..end)
                 .for_each(|(((out, union), &old), k)| {
-                    let first = first_block[k] as usize;
+                    let first = first_block[k];
                     let (node, b) = node8_of(&cwbvh.nodes[old as usize], &blocks, first, |c| {
                         let c = new_index[c as usize];
                         (c, below[c as usize - end])
@@ -180,12 +180,12 @@ pub fn from_cwbvh(
 fn node8_of(
     node: &obvhs::cwbvh::node::CwBvhNode,
     blocks: &[TriangleBlock],
-    first_block: usize,
+    first_block: u32,
     inner: impl Fn(u32) -> (u32, (Vec3A, Vec3A)),
 ) -> (Node8, (Vec3A, Vec3A)) {
     let mut out = Node8::EMPTY;
     let (mut lo_all, mut hi_all) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
-    let mut block = first_block as u32;
+    let mut block = first_block;
     for slot in 0..8 {
         if node.is_child_empty(slot) {
             continue;
