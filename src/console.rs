@@ -14,12 +14,22 @@ use crate::log::emit;
 /// How often a progress line is printed when no bar is drawn.
 pub const PROGRESS_EVERY: Duration = Duration::from_secs(5);
 
+/// Which run of the service a console shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// The embedded farm of `tessera render`: its loopback address and its one worker joining
+    /// and leaving are left out.
+    Embedded,
+    /// `tessera coordinator SCENE`: one job, shown by its progress and summary.
+    OneJob,
+    /// The long-lived service: every job's queueing, progress lines and end.
+    Service,
+}
+
 /// Coordinator events to log lines and progress.
 pub struct Console {
     bar: ProgressBar,
-    /// The embedded farm of `tessera render`: leave out its loopback address and its one
-    /// worker joining and leaving.
-    embedded: bool,
+    mode: Mode,
     start: Instant,
     progress: Mutex<ProgressSeen>,
 }
@@ -32,9 +42,8 @@ struct ProgressSeen {
 }
 
 impl Console {
-    /// `bar`: draw a progress bar (only ever drawn on a terminal); `embedded`: the farm of
-    /// `tessera render`.
-    pub fn new(bar: bool, embedded: bool) -> Arc<Console> {
+    /// `bar`: draw a progress bar (only ever drawn on a terminal).
+    pub fn new(bar: bool, mode: Mode) -> Arc<Console> {
         let bar = if bar {
             ProgressBar::new(0)
         } else {
@@ -49,7 +58,7 @@ impl Console {
         crate::log::set_bar(&bar);
         Arc::new(Console {
             bar,
-            embedded,
+            mode,
             start: Instant::now(),
             progress: Mutex::new(ProgressSeen {
                 seeded: false,
@@ -70,18 +79,27 @@ impl Console {
     }
 
     fn publish(&self, e: CoordinatorEvent) {
-        match e {
-            CoordinatorEvent::Progress {
-                samples_done,
-                total,
-                resumed,
-                workers,
-            } => self.progress(samples_done, total, resumed, workers),
-            CoordinatorEvent::Listening { .. }
-            | CoordinatorEvent::WorkerJoined { .. }
-            | CoordinatorEvent::WorkerLeft { .. }
-                if self.embedded => {}
-            e => log_coordinator_event(&e),
+        use CoordinatorEvent as E;
+        match (e, self.mode) {
+            // A queue's jobs report their progress as lines of their own.
+            (E::Progress { .. }, Mode::Service) => {}
+            (
+                E::Progress {
+                    samples_done,
+                    total,
+                    resumed,
+                    workers,
+                },
+                _,
+            ) => self.progress(samples_done, total, resumed, workers),
+            // One job: its progress and summary say what these would.
+            (E::JobQueued { .. } | E::JobDone { .. } | E::JobProgress { .. }, m)
+                if m != Mode::Service => {}
+            (
+                E::Listening { .. } | E::WorkerJoined { .. } | E::WorkerLeft { .. },
+                Mode::Embedded,
+            ) => {}
+            (e, _) => log_coordinator_event(&e),
         }
     }
 

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use tessera_coordinator::{JobConfig, JobSummary};
+use tessera_coordinator::{JobConfig, JobSummary, ServiceConfig};
 use tessera_job::{Bundle, RenderSettings};
 use tessera_job::{DEFAULT_BATCH_SPP, DEFAULT_TILE};
 use tessera_render::Scene;
@@ -16,7 +16,7 @@ use tessera_worker::{StopReason, WorkerConfig};
 use tokio::sync::watch;
 
 use crate::args::SettingsArgs;
-use crate::console::{Console, worker_events};
+use crate::console::{Console, Mode, worker_events};
 use crate::log::emit;
 
 /// Farm job settings beyond the render settings.
@@ -78,40 +78,51 @@ pub fn output_paths(
 }
 
 impl StateArgs {
-    fn apply(
-        &self,
-        output: &std::path::Path,
-    ) -> (Option<PathBuf>, bool, Option<std::time::Duration>) {
-        let dir = if self.no_journal {
-            None
-        } else {
-            Some(
-                self.state
-                    .clone()
-                    .unwrap_or_else(|| tessera_coordinator::default_state_dir(output)),
-            )
-        };
-        let every = (self.checkpoint_secs > 0)
-            .then(|| std::time::Duration::from_secs(self.checkpoint_secs));
-        (dir, self.fresh, every)
+    /// The journal's folder for `output` (`None` with `--no-journal`).
+    fn state_dir(&self, output: &std::path::Path) -> Option<PathBuf> {
+        (!self.no_journal).then(|| {
+            self.state
+                .clone()
+                .unwrap_or_else(|| tessera_coordinator::default_state_dir(output))
+        })
+    }
+
+    /// Checkpoints this often (`None`: only at the end and on shutdown).
+    fn checkpoint(&self) -> Option<std::time::Duration> {
+        (self.checkpoint_secs > 0).then(|| std::time::Duration::from_secs(self.checkpoint_secs))
+    }
+}
+
+/// The one job of a one-job run (`tessera render`, `tessera coordinator SCENE`): the one place
+/// its configuration is built from the command line.
+fn one_job(
+    bundle: Bundle,
+    (width, height): (u32, u32),
+    settings: RenderSettings,
+    plan: &PlanArgs,
+    state: &StateArgs,
+    (output, preview): (PathBuf, Option<PathBuf>),
+) -> JobConfig {
+    JobConfig {
+        bundle: Arc::new(bundle),
+        width,
+        height,
+        settings,
+        tile_size: plan.tile,
+        batch_spp: plan.batch_spp,
+        state_dir: state.state_dir(&output),
+        output,
+        fresh: state.fresh,
+        overwrite: state.overwrite,
+        keep_journal: state.keep_journal,
+        preview,
     }
 }
 
 /// Resolves at the first Ctrl-C or SIGTERM.
 async fn interrupted() {
-    #[cfg(unix)]
-    {
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-            .expect("SIGTERM handler");
-        tokio::select! {
-            _ = tokio::signal::ctrl_c() => {}
-            _ = term.recv() => {}
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
+    let mut count = interrupts();
+    let _ = count.wait_for(|n| *n > 0).await;
 }
 
 #[derive(Args)]
@@ -205,6 +216,21 @@ fn default_cache_dir() -> Option<PathBuf> {
     var("TESSERA_CACHE")
         .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("tessera")))
         .or_else(|| var("HOME").map(|d| d.join(".cache").join("tessera")))
+}
+
+/// The token workers must present: the one given; else, for a coordinator reachable beyond
+/// loopback (`exposed`), the one kept in its state folder or a new one; else none.
+fn choose_token(
+    given: &Option<String>,
+    exposed: bool,
+    state_dir: Option<&std::path::Path>,
+    listen: &SocketAddr,
+) -> Result<Option<String>> {
+    Ok(match given.clone().filter(|t| !t.is_empty()) {
+        Some(t) => Some(t),
+        None if exposed => Some(generated_token(state_dir, listen)?),
+        None => None,
+    })
 }
 
 /// The token of a coordinator listening beyond loopback with none given: the one kept in its
@@ -364,43 +390,41 @@ pub fn render_embedded(
     settings: RenderSettings,
     plan: &PlanArgs,
     state: &StateArgs,
-    (output, preview): (PathBuf, Option<PathBuf>),
+    output: (PathBuf, Option<PathBuf>),
     threads: usize,
     show_progress: bool,
 ) -> Result<JobSummary> {
     let rt = runtime()?;
-    let console = Console::new(show_progress, true);
+    let console = Console::new(show_progress, Mode::Embedded);
     let result = rt.block_on(async {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
             .context("cannot listen on loopback")?;
         let url = format!("http://{}", listener.local_addr()?);
         let hash = bundle.content_hash();
-        let (state_dir, fresh, checkpoint) = state.apply(&output);
-        let config = JobConfig {
-            bundle: Arc::new(bundle),
-            chunk_bytes: tessera_job::bundle::DEFAULT_CHUNK_BYTES,
-            width: scene.width,
-            height: scene.height,
+        let job = one_job(
+            bundle,
+            (scene.width, scene.height),
             settings,
-            tile_size: plan.tile,
-            batch_spp: plan.batch_spp,
+            plan,
+            state,
             output,
-            state_dir,
-            fresh,
-            checkpoint,
+        );
+        let service = ServiceConfig {
+            store: None,
             token: None,
             tls: None,
-            overwrite: state.overwrite,
-            keep_journal: state.keep_journal,
-            preview,
+            chunk_bytes: tessera_job::bundle::DEFAULT_CHUNK_BYTES,
+            checkpoint: state.checkpoint(),
         };
         // The embedded worker never sees Ctrl-C: the coordinator stops and writes the current
         // image; the worker goes with the process.
         let (_keep, worker_interrupts) = watch::channel(0u32);
-        let coordinator = tokio::spawn(tessera_coordinator::run(
+        let coordinator = tokio::spawn(tessera_coordinator::run_one(
             listener,
-            config,
+            None,
+            service,
+            job,
             console.events(),
             interrupted(),
         ));
@@ -433,13 +457,11 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
     // Checked, never built: the coordinator does not render.
     let (bundle, scene) = crate::local::load_description(args.scene.as_deref())?;
     let settings = args.settings.apply(scene.settings);
-    let (output, preview) = output_paths(args.output, &scene.name)?;
+    let output = output_paths(args.output.clone(), &scene.name)?;
     let rt = runtime()?;
-    let console = Console::new(true, false);
+    let console = Console::new(true, Mode::OneJob);
     let summary = rt.block_on(async {
-        let listener = tokio::net::TcpListener::bind(args.listen)
-            .await
-            .with_context(|| format!("cannot listen on {}", args.listen))?;
+        let (listener, http) = bind(&args).await?;
         emit!(false, "job", {
             scene = %scene.name,
             width = scene.width,
@@ -449,36 +471,25 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
             batch_spp = args.plan.batch_spp,
         }, "job: {} ({}x{}, {} spp, tile {}, {} spp a batch)",
             scene.name, scene.width, scene.height, settings.spp, args.plan.tile, args.plan.batch_spp);
-        let (state_dir, fresh, checkpoint) = args.state.apply(&output);
-        let token = match args.token.clone().filter(|t| !t.is_empty()) {
-            Some(t) => Some(t),
-            None if !args.listen.ip().is_loopback() => Some(generated_token(
-                state_dir.as_deref(),
-                &args.listen,
-            )?),
-            None => None,
-        };
-        let tls = read_tls(&args.tls_cert, &args.tls_key)?;
-        let config = JobConfig {
-            bundle: Arc::new(bundle),
-            chunk_bytes: args.chunk_bytes as usize,
-            width: scene.width,
-            height: scene.height,
+        let job = one_job(
+            bundle,
+            (scene.width, scene.height),
             settings,
-            tile_size: args.plan.tile,
-            batch_spp: args.plan.batch_spp,
+            &args.plan,
+            &args.state,
             output,
-            state_dir,
-            fresh,
-            checkpoint,
-            token,
-            tls,
-            overwrite: args.state.overwrite,
-            keep_journal: args.state.keep_journal,
-            preview,
-        };
+        );
+        let service = service_config(&args, None, job.state_dir.as_deref())?;
         Ok::<_, anyhow::Error>(
-            tessera_coordinator::run(listener, config, console.events(), interrupted()).await?,
+            tessera_coordinator::run_one(
+                listener,
+                http,
+                service,
+                job,
+                console.events(),
+                interrupted(),
+            )
+            .await?,
         )
     });
     console.finish();
@@ -488,6 +499,42 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
         std::process::exit(130);
     }
     Ok(())
+}
+
+/// The coordinator's listeners: gRPC on `--listen`, the dashboard on `--http`.
+async fn bind(
+    args: &CoordinatorArgs,
+) -> Result<(tokio::net::TcpListener, Option<tokio::net::TcpListener>)> {
+    let listener = tokio::net::TcpListener::bind(args.listen)
+        .await
+        .with_context(|| format!("cannot listen on {}", args.listen))?;
+    let http = match args.http {
+        Some(a) => Some(
+            tokio::net::TcpListener::bind(a)
+                .await
+                .with_context(|| format!("cannot listen on {a} (--http)"))?,
+        ),
+        None => None,
+    };
+    Ok((listener, http))
+}
+
+/// The service's set-up from the coordinator's flags: `store` for a long-lived one; the token
+/// kept in `token_dir` when one is generated.
+fn service_config(
+    args: &CoordinatorArgs,
+    store: Option<PathBuf>,
+    token_dir: Option<&std::path::Path>,
+) -> Result<ServiceConfig> {
+    let exposed =
+        !args.listen.ip().is_loopback() || args.http.is_some_and(|a| !a.ip().is_loopback());
+    Ok(ServiceConfig {
+        store,
+        token: choose_token(&args.token, exposed, token_dir, &args.listen)?,
+        tls: read_tls(&args.tls_cert, &args.tls_key)?,
+        chunk_bytes: args.chunk_bytes as usize,
+        checkpoint: args.state.checkpoint(),
+    })
 }
 
 /// The TLS certificate and key the flags name, read.
@@ -514,33 +561,17 @@ fn service(args: CoordinatorArgs) -> Result<()> {
         );
     }
     let rt = runtime()?;
-    let console = Console::new(false, false);
+    let console = Console::new(false, Mode::Service);
     rt.block_on(async {
-        let listener = tokio::net::TcpListener::bind(args.listen)
-            .await
-            .with_context(|| format!("cannot listen on {}", args.listen))?;
-        let http = match args.http {
-            Some(a) => Some(
-                tokio::net::TcpListener::bind(a)
-                    .await
-                    .with_context(|| format!("cannot listen on {a} (--http)"))?,
-            ),
-            None => None,
-        };
-        let exposed =
-            !args.listen.ip().is_loopback() || args.http.is_some_and(|a| !a.ip().is_loopback());
-        let token = match args.token.clone().filter(|t| !t.is_empty()) {
-            Some(t) => Some(t),
-            None if exposed => Some(generated_token(Some(&state_dir), &args.listen)?),
-            None => None,
-        };
-        let config = tessera_coordinator::ServiceConfig {
-            state_dir,
-            token,
-            tls: read_tls(&args.tls_cert, &args.tls_key)?,
-            chunk_bytes: args.chunk_bytes as usize,
-            checkpoint: std::time::Duration::from_secs(args.state.checkpoint_secs.max(1)),
-        };
+        let (listener, http) = bind(&args).await?;
+        let mut config = service_config(&args, Some(state_dir.clone()), Some(&state_dir))?;
+        // A queue's journals are compacted at least every second.
+        config.checkpoint = Some(
+            config
+                .checkpoint
+                .unwrap_or_default()
+                .max(std::time::Duration::from_secs(1)),
+        );
         tessera_coordinator::serve_queue(listener, http, config, console.events(), interrupted())
             .await?;
         Ok::<_, anyhow::Error>(())

@@ -296,7 +296,7 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
     let dir = TempDir::new("fuzz-rpc");
     let bundle = tessera_scene::bundle::embedded_default();
     let description = tessera_scene::load(&bundle).unwrap();
-    let config = tessera_coordinator::JobConfig {
+    let job = tessera_coordinator::JobConfig {
         width: description.width,
         height: description.height,
         settings: tessera_job::RenderSettings {
@@ -304,30 +304,37 @@ fn fuzz_every_rpc_message_the_coordinator_accepts() {
             ..description.settings
         },
         bundle: std::sync::Arc::new(bundle),
-        chunk_bytes: 64,
         tile_size: 16,
         batch_spp: 2,
         output: dir.path().join("fuzz.exr"),
         state_dir: Some(dir.path().join("state")),
         fresh: true,
-        checkpoint: None,
-        token: Some("fuzz-token".into()),
-        tls: None,
         overwrite: false,
         keep_journal: false,
         preview: None,
+    };
+    let service = tessera_coordinator::ServiceConfig {
+        store: None,
+        token: Some("fuzz-token".into()),
+        tls: None,
+        chunk_bytes: 64,
+        checkpoint: None,
     };
     let rt = tokio::runtime::Runtime::new().unwrap();
     let (runs, merged) = rt.block_on(async {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let url = format!("http://{}", listener.local_addr().unwrap());
-        let coordinator =
-            tessera_coordinator::Coordinator::start(config, tessera_coordinator::events::discard())
-                .unwrap();
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let serving = tokio::spawn(coordinator.serve(listener, async {
-            let _ = stopped.await;
-        }));
+        let serving = tokio::spawn(tessera_coordinator::run_one(
+            listener,
+            None,
+            service,
+            job,
+            tessera_coordinator::events::discard(),
+            async {
+                let _ = stopped.await;
+            },
+        ));
         let channel = tonic::transport::Endpoint::from_shared(url)
             .unwrap()
             .connect()

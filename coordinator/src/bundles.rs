@@ -70,14 +70,16 @@ impl BundleServer {
     }
 
     /// The requested hashes, checked: each 32 bytes and a chunk of this bundle.
-    pub async fn check_request(&self, hashes: &[Vec<u8>]) -> Result<Vec<ChunkHash>, String> {
+    pub async fn check_request(
+        &self,
+        hashes: &[Vec<u8>],
+    ) -> Result<Vec<ChunkHash>, ChunkRequestError> {
         let places = &self.index().await.places;
         if hashes.len() > places.len() {
-            return Err(format!(
-                "{} chunks asked for, the bundle has {}",
-                hashes.len(),
-                places.len()
-            ));
+            return Err(ChunkRequestError::TooMany {
+                asked: hashes.len(),
+                has: places.len(),
+            });
         }
         hashes
             .iter()
@@ -85,7 +87,7 @@ impl BundleServer {
                 ChunkHash::try_from(h.as_slice())
                     .ok()
                     .filter(|h| places.contains_key(h))
-                    .ok_or_else(|| "a chunk hash that is not in the bundle".to_string())
+                    .ok_or(ChunkRequestError::NotInBundle)
             })
             .collect()
     }
@@ -114,4 +116,13 @@ impl BundleServer {
         });
         tokio_stream::wrappers::ReceiverStream::new(rx)
     }
+}
+
+/// Why a worker's request for chunks is refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ChunkRequestError {
+    #[error("{asked} chunks asked for, the bundle has {has}")]
+    TooMany { asked: usize, has: usize },
+    #[error("a chunk hash that is not in the bundle")]
+    NotInBundle,
 }

@@ -128,11 +128,7 @@ impl QueueApi for QueueService {
         &self,
         request: Request<SubmitJobRequest>,
     ) -> Result<Response<SubmitJobReply>, Status> {
-        let (index, existing) = self
-            .queue
-            .submit(request.into_inner())
-            .await
-            .map_err(Status::invalid_argument)?;
+        let (index, existing) = self.queue.submit(request.into_inner()).await?;
         let farm = self.queue.farm.lock().expect("farm lock");
         Ok(Response::new(SubmitJobReply {
             job: Some(job_info(&farm, index)),
@@ -156,11 +152,7 @@ impl QueueApi for QueueService {
         let r = request.into_inner();
         let action = JobAction::try_from(r.action)
             .map_err(|_| Status::invalid_argument("unknown action"))?;
-        let index = self
-            .queue
-            .control(&r.job_id, action, r.priority)
-            .await
-            .map_err(Status::failed_precondition)?;
+        let index = self.queue.control(&r.job_id, action, r.priority).await?;
         Ok(Response::new(job_info(
             &self.queue.farm.lock().expect("farm lock"),
             index,
@@ -174,11 +166,7 @@ impl QueueApi for QueueService {
         request: Request<FetchImageRequest>,
     ) -> Result<Response<Self::FetchImageStream>, Status> {
         let r = request.into_inner();
-        let (path, temporary) = self
-            .queue
-            .image(&r.job_id)
-            .await
-            .map_err(Status::failed_precondition)?;
+        let (path, temporary) = self.queue.image(&r.job_id).await?;
         let (tx, rx) = tokio::sync::mpsc::channel(4);
         tokio::task::spawn_blocking(move || {
             use std::io::Read;

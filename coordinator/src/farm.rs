@@ -11,8 +11,9 @@
 //!   another's last batches.
 //! - A paused job leases nothing but merges what its workers deliver; results for a cancelled
 //!   or finished job are dropped.
-//! - A one-job farm (`tessera coordinator SCENE`, `tessera render`) tells its workers to stop
-//!   once its job is complete; a long-lived one never does.
+//! - A draining farm (a one-job run: `tessera coordinator SCENE`, `tessera render`, once its
+//!   job is submitted) tells its workers to stop once every job is complete; a long-lived one
+//!   never drains.
 
 use std::cmp::Reverse;
 use std::collections::{HashMap, HashSet, VecDeque};
@@ -112,11 +113,46 @@ impl LiveJob {
 /// One job of the farm.
 pub struct FarmJob {
     pub record: JobRecord,
+    /// Where its journal and image live.
+    pub files: crate::files::JobFiles,
+    /// Batches found merged in its journal when it was opened.
+    pub resumed_batches: u64,
+    /// What it came to, once it is no longer live.
+    pub ended: Option<JobEnd>,
     /// `None` once the job is done or cancelled.
     pub live: Option<LiveJob>,
 }
 
+/// No job answers to an id.
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum LookupError {
+    #[error("no job {0:?} in the queue (tessera jobs lists them)")]
+    NotFound(String),
+    #[error("{prefix:?} names {count} jobs: give more of the id")]
+    Ambiguous { prefix: String, count: usize },
+}
+
+/// A job's totals when it stopped being live.
+#[derive(Clone, Copy, Debug)]
+pub struct JobEnd {
+    pub counters: JobCounters,
+    pub stats: PathStats,
+    /// When it was retired.
+    pub at: Instant,
+}
+
 impl FarmJob {
+    /// A job that ended in an earlier run (reopened from the queue file).
+    pub fn ended(record: JobRecord, files: crate::files::JobFiles) -> FarmJob {
+        FarmJob {
+            record,
+            files,
+            resumed_batches: 0,
+            ended: None,
+            live: None,
+        }
+    }
+
     pub fn samples_done(&self) -> u64 {
         self.live.as_ref().map_or(self.record.samples_done, |l| {
             l.state.counters().samples_merged
@@ -166,28 +202,37 @@ pub struct FarmLease {
     /// The job the batches belong to (empty with no batches).
     pub job_id: String,
     pub batches: Vec<BatchId>,
-    /// No more work will come (a one-job farm whose job is complete).
+    /// No more work will come (a draining farm whose jobs are complete).
     pub done: bool,
 }
 
 pub struct Farm {
-    /// A one-job farm: tells workers to stop when its job is complete.
-    single: bool,
+    /// No more jobs will come: once every job is complete, workers are told to stop.
+    draining: bool,
     workers: HashMap<String, FarmWorker>,
     next_worker: u64,
     jobs: Vec<FarmJob>,
+    /// A job's index in `jobs` by its id (jobs are never removed, so indices hold).
+    by_id: HashMap<String, usize>,
     events: Vec<Event>,
     /// The counters of jobs no longer live (so that the farm's totals never go back).
     retired: JobCounters,
 }
 
+impl Default for Farm {
+    fn default() -> Farm {
+        Farm::new()
+    }
+}
+
 impl Farm {
-    pub fn new(single: bool) -> Farm {
+    pub fn new() -> Farm {
         Farm {
-            single,
+            draining: false,
             workers: HashMap::new(),
             next_worker: 1,
             jobs: Vec::new(),
+            by_id: HashMap::new(),
             events: Vec::new(),
             retired: JobCounters::default(),
         }
@@ -195,11 +240,17 @@ impl Farm {
 
     /// Job `i` is done or cancelled: it leaves the farm's live jobs (its counters stay in the
     /// farm's totals). Returns what it was.
-    pub fn retire(&mut self, i: usize) -> Option<LiveJob> {
+    pub fn retire(&mut self, i: usize, now: Instant) -> Option<LiveJob> {
         let job = &mut self.jobs[i];
         let live = job.live.take()?;
-        job.record.samples_done = live.state.counters().samples_merged;
-        self.retired.add(&live.state.counters());
+        let counters = live.state.counters();
+        job.record.samples_done = counters.samples_merged;
+        job.ended = Some(JobEnd {
+            counters,
+            stats: live.state.stats(),
+            at: now,
+        });
+        self.retired.add(&counters);
         Some(live)
     }
 
@@ -212,12 +263,14 @@ impl Farm {
         total
     }
 
-    /// A one-job farm (it stops when its job is complete).
-    pub fn is_single(&self) -> bool {
-        self.single
+    /// No more jobs will come (a one-job run, once its job is in): when every job is
+    /// complete, workers are told that no more work will come.
+    pub fn drain(&mut self) {
+        self.draining = true;
     }
 
     pub fn add(&mut self, job: FarmJob) {
+        self.by_id.insert(job.record.id.clone(), self.jobs.len());
         self.jobs.push(job);
     }
 
@@ -230,8 +283,8 @@ impl Farm {
     }
 
     /// The job with this id, or the one job whose id starts with it.
-    pub fn find(&self, id: &str) -> Result<usize, String> {
-        if let Some(i) = self.jobs.iter().position(|j| j.record.id == id) {
+    pub fn find(&self, id: &str) -> Result<usize, LookupError> {
+        if let Some(&i) = self.by_id.get(id) {
             return Ok(i);
         }
         let matches: Vec<usize> = (0..self.jobs.len())
@@ -239,13 +292,11 @@ impl Farm {
             .collect();
         match matches[..] {
             [i] => Ok(i),
-            [] => Err(format!(
-                "no job {id:?} in the queue (tessera jobs lists them)"
-            )),
-            _ => Err(format!(
-                "{id:?} names {} jobs: give more of the id",
-                matches.len()
-            )),
+            [] => Err(LookupError::NotFound(id.to_string())),
+            _ => Err(LookupError::Ambiguous {
+                prefix: id.to_string(),
+                count: matches.len(),
+            }),
         }
     }
 
@@ -259,10 +310,7 @@ impl Farm {
 
     /// The live job with this exact id.
     pub fn live(&self, id: &str) -> Option<&LiveJob> {
-        self.jobs
-            .iter()
-            .find(|j| j.record.id == id)
-            .and_then(|j| j.live.as_ref())
+        self.by_id.get(id).and_then(|&i| self.jobs[i].live.as_ref())
     }
 
     pub fn take_events(&mut self) -> Vec<Event> {
@@ -274,13 +322,18 @@ impl Farm {
         out
     }
 
-    /// No more work will come: a one-job farm whose job is complete.
+    /// No more work will come: a draining farm whose jobs are complete.
     pub fn done(&self) -> bool {
-        self.single
+        self.draining
             && self
                 .jobs
                 .iter()
                 .all(|j| j.live.as_ref().is_none_or(|l| l.state.is_complete()))
+    }
+
+    /// Draining, and no job is live any more: the service's work is over.
+    pub fn drained(&self) -> bool {
+        self.draining && self.jobs.iter().all(|j| j.live.is_none())
     }
 
     /// Whether every worker still known has been told that no more work will come.
@@ -638,6 +691,9 @@ mod tests {
                 samples_done: 0,
                 samples_total: 128,
             },
+            files: crate::files::JobFiles::queued(std::path::PathBuf::from(id)),
+            resumed_batches: 0,
+            ended: None,
             live: Some(LiveJob::new(
                 spec,
                 state,
@@ -660,7 +716,7 @@ mod tests {
     #[test]
     fn the_higher_priority_job_is_leased_first_and_equal_ones_share() {
         let t = Instant::now();
-        let mut farm = Farm::new(false);
+        let mut farm = Farm::new();
         farm.add(job("low", 0, 1));
         farm.add(job("high", 5, 2));
         farm.add(job("low2", 0, 3));
@@ -683,7 +739,7 @@ mod tests {
     #[test]
     fn results_route_to_their_job_and_a_cancelled_job_drops_them() {
         let t = Instant::now();
-        let mut farm = Farm::new(false);
+        let mut farm = Farm::new();
         farm.add(job("a", 0, 1));
         farm.add(job("b", 0, 2));
         let w = farm.join("w", "127.0.0.1:1", 1, t).unwrap();
@@ -715,7 +771,7 @@ mod tests {
     #[test]
     fn a_silent_worker_is_lost_from_every_job_once() {
         let t = Instant::now();
-        let mut farm = Farm::new(false);
+        let mut farm = Farm::new();
         farm.add(job("a", 0, 1));
         farm.add(job("b", 0, 2));
         let w = farm.join("w", "127.0.0.1:1", 1, t).unwrap();
@@ -749,7 +805,7 @@ mod tests {
 
     #[test]
     fn names_are_unique_among_connected_workers_and_ids_are_not_names() {
-        let mut farm = Farm::new(false);
+        let mut farm = Farm::new();
         let t = Instant::now();
         let ids: Vec<String> = (0..3)
             .map(|_| farm.join("vm:1", "10.0.0.1:1", 1, t).unwrap())
@@ -763,10 +819,13 @@ mod tests {
     }
 
     #[test]
-    fn a_one_job_farm_says_done_and_a_long_lived_one_never() {
+    fn a_draining_farm_says_done_and_a_long_lived_one_never() {
         let t = Instant::now();
-        for single in [true, false] {
-            let mut farm = Farm::new(single);
+        for draining in [true, false] {
+            let mut farm = Farm::new();
+            if draining {
+                farm.drain();
+            }
             farm.add(job("a", 0, 1));
             let w = farm.join("w", "127.0.0.1:1", 1, t).unwrap();
             while let Ok(l) = farm.lease(&w, 0.0, 0, t) {
@@ -780,8 +839,8 @@ mod tests {
                 }
             }
             assert!(farm.live("a").unwrap().state.is_complete());
-            assert_eq!(farm.lease(&w, 0.0, 0, t).unwrap().done, single);
-            assert_eq!(farm.heartbeat(&w, 0.0, t).unwrap(), single);
+            assert_eq!(farm.lease(&w, 0.0, 0, t).unwrap().done, draining);
+            assert_eq!(farm.heartbeat(&w, 0.0, t).unwrap(), draining);
         }
     }
 }

@@ -10,10 +10,11 @@ use tessera_proto::queue_server::QueueServer;
 use tokio::net::TcpListener;
 
 use crate::control::QueueService;
+use crate::error::CoordinatorError;
 use crate::events::{Event, Events};
 use crate::farm::Farm;
+use crate::journal::JournalFailure;
 use crate::listener;
-use crate::open::CoordinatorError;
 use crate::service::CoordinatorService;
 
 /// What is served.
@@ -23,7 +24,7 @@ pub(crate) struct Services {
     pub queue: Option<QueueService>,
     pub events: Events,
     pub merged: Arc<tokio::sync::Notify>,
-    pub failure: Arc<Mutex<Option<String>>>,
+    pub failure: Arc<Mutex<Option<JournalFailure>>>,
 }
 
 /// Message size limits.
@@ -120,7 +121,7 @@ pub(crate) fn serve(
     };
     let task = match tls {
         Some((cert, key)) => {
-            let acceptor = listener::tls_acceptor(cert, key).map_err(CoordinatorError::Config)?;
+            let acceptor = listener::tls_acceptor(cert, key)?;
             let incoming = listener::tls(listener, acceptor, events);
             tokio::spawn(router.serve_with_incoming_shutdown(incoming, until_stopped))
         }

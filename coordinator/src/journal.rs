@@ -154,6 +154,34 @@ pub enum JournalError {
     },
 }
 
+/// Why the journal's writer cannot persist: its first failed write or compaction. Every later
+/// request fails the same way, and the coordinator must stop.
+#[derive(Clone, Debug, thiserror::Error)]
+pub enum JournalFailure {
+    #[error("cannot write the journal: {0}")]
+    Write(Arc<std::io::Error>),
+    #[error("cannot compact the journal: {0}")]
+    Compact(Arc<std::io::Error>),
+    #[error("the journal thread is gone")]
+    Gone,
+}
+
+/// Resolves once a queued journal request is durable (or has failed).
+pub struct Durable(tokio::sync::oneshot::Receiver<Result<(), JournalFailure>>);
+
+impl std::future::Future for Durable {
+    type Output = Result<(), JournalFailure>;
+
+    fn poll(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Self::Output> {
+        std::pin::Pin::new(&mut self.0)
+            .poll(cx)
+            .map(|r| r.unwrap_or(Err(JournalFailure::Gone)))
+    }
+}
+
 /// CRC-32 of the record's kind, length and payload (the concatenation of `parts`): a check
 /// against torn writes and flipped bits (the journal is the user's own file, not a boundary
 /// against an attacker), and much cheaper than a cryptographic hash over every merged batch.
@@ -246,16 +274,27 @@ fn coverage_at(b: &[u8], o: usize) -> Coverage {
     }
 }
 
+/// Why a batch record cannot be part of the job's coverage.
+#[derive(Debug, thiserror::Error)]
+enum CoverError {
+    #[error("a record for a batch outside the job")]
+    Outside,
+    #[error("a record that does not continue its batch's samples")]
+    Gap,
+}
+
 /// Add a covered range to `covered`; false if it is covered already (a snapshot holds it).
-fn cover(covered: &mut HashMap<BatchId, u32>, c: Coverage, tiles: usize) -> Result<bool, String> {
+fn cover(
+    covered: &mut HashMap<BatchId, u32>,
+    c: Coverage,
+    tiles: usize,
+) -> Result<bool, CoverError> {
     if c.batch.tile as usize >= tiles || c.begin >= c.end {
-        return Err("a record for a batch outside the job".into());
+        return Err(CoverError::Outside);
     }
     match covered.get(&c.batch) {
         Some(&end) if c.end <= end => Ok(false),
-        Some(&end) if c.begin != end => {
-            Err("a record that does not continue its batch's samples".into())
-        }
+        Some(&end) if c.begin != end => Err(CoverError::Gap),
         _ => {
             covered.insert(c.batch, c.end);
             Ok(true)
@@ -575,12 +614,12 @@ enum Command {
     Append(
         Coverage,
         Vec<u8>,
-        tokio::sync::oneshot::Sender<Result<(), String>>,
+        tokio::sync::oneshot::Sender<Result<(), JournalFailure>>,
     ),
     Compact(
         Box<Film>,
         Vec<Coverage>,
-        tokio::sync::oneshot::Sender<Result<(), String>>,
+        tokio::sync::oneshot::Sender<Result<(), JournalFailure>>,
     ),
 }
 
@@ -627,7 +666,7 @@ impl JournalWriter {
             .name("journal".into())
             .spawn(move || {
                 let pending = shared;
-                let mut failed: Option<String> = None;
+                let mut failed: Option<JournalFailure> = None;
                 let mut last_commit: Option<Instant> = None;
                 while let Ok(first) = rx.recv() {
                     // Park (rather than wait on the channel, which would wake for every
@@ -669,9 +708,9 @@ impl JournalWriter {
                                     flush(&mut journal, &mut appends, &mut waiting, &mut failed);
                                 let r = r.and_then(|_| {
                                     journal.compact(&film, &covered).map_err(|e| {
-                                        let m = format!("cannot compact the journal: {e}");
-                                        failed = Some(m.clone());
-                                        m
+                                        let f = JournalFailure::Compact(Arc::new(e));
+                                        failed = Some(f.clone());
+                                        f
                                     })
                                 });
                                 let _ = done.send(r);
@@ -694,33 +733,25 @@ impl JournalWriter {
 
     /// Queue an append without waiting (call while holding the job's lock, to keep the order
     /// of appends and snapshots); the returned receiver resolves once it is durable.
-    pub fn queue_append(
-        &self,
-        coverage: Coverage,
-        sums: Vec<u8>,
-    ) -> tokio::sync::oneshot::Receiver<Result<(), String>> {
+    pub fn queue_append(&self, coverage: Coverage, sums: Vec<u8>) -> Durable {
         let (done, wait) = tokio::sync::oneshot::channel();
         let queued = self.pending.records.fetch_add(1, Ordering::AcqRel) + 1;
         let _ = self.tx.send(Command::Append(coverage, sums, done));
         if queued == COMMIT_EARLY {
             self.thread.unpark();
         }
-        wait
+        Durable(wait)
     }
 
     /// Queue a compaction to a snapshot of `film` (same ordering rule as `queue_append`).
-    pub fn queue_compact(
-        &self,
-        film: Film,
-        covered: Vec<Coverage>,
-    ) -> tokio::sync::oneshot::Receiver<Result<(), String>> {
+    pub fn queue_compact(&self, film: Film, covered: Vec<Coverage>) -> Durable {
         let (done, wait) = tokio::sync::oneshot::channel();
         let _ = self
             .tx
             .send(Command::Compact(Box::new(film), covered, done));
         self.pending.urgent.store(true, Ordering::Release);
         self.thread.unpark();
-        wait
+        Durable(wait)
     }
 }
 
@@ -739,9 +770,9 @@ pub(crate) fn commit_latency() -> &'static prometheus_client::metrics::histogram
 fn flush(
     journal: &mut Journal,
     appends: &mut Vec<(Coverage, Vec<u8>)>,
-    waiting: &mut Vec<tokio::sync::oneshot::Sender<Result<(), String>>>,
-    failed: &mut Option<String>,
-) -> Result<(), String> {
+    waiting: &mut Vec<tokio::sync::oneshot::Sender<Result<(), JournalFailure>>>,
+    failed: &mut Option<JournalFailure>,
+) -> Result<(), JournalFailure> {
     if appends.is_empty() {
         return failed.clone().map_or(Ok(()), Err);
     }
@@ -750,9 +781,9 @@ fn flush(
         None => {
             let start = Instant::now();
             let r = journal.append(appends).map_err(|e| {
-                let m = format!("cannot write the journal: {e}");
-                *failed = Some(m.clone());
-                m
+                let f = JournalFailure::Write(Arc::new(e));
+                *failed = Some(f.clone());
+                f
             });
             commit_latency().observe(start.elapsed().as_secs_f64());
             r
@@ -873,13 +904,12 @@ mod tests {
             writer
                 .queue_append(coverage(0, 0), sums(1, 1.0, 1))
                 .await
-                .unwrap()
                 .unwrap();
             let waits: Vec<_> = (1..64)
                 .map(|t| writer.queue_append(coverage(t, 0), sums(1, 1.0, 1)))
                 .collect();
             for w in waits {
-                w.await.unwrap().unwrap();
+                w.await.unwrap();
             }
             // Records queued before a compaction are in its snapshot; later ones follow it.
             let mut film = empty.clone();
@@ -894,9 +924,9 @@ mod tests {
             film.add_tile(&tiles[5], &[p]);
             let compacted = writer.queue_compact(film, covered);
             let after = writer.queue_append(coverage(6, 1), sums(1, 1.0, 1));
-            before.await.unwrap().unwrap();
-            compacted.await.unwrap().unwrap();
-            after.await.unwrap().unwrap();
+            before.await.unwrap();
+            compacted.await.unwrap();
+            after.await.unwrap();
         });
         drop(writer);
         let (_, r) = Journal::open(&dir, header("0"), empty.clone(), false).unwrap();

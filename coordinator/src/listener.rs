@@ -85,30 +85,52 @@ impl Dropped {
     }
 }
 
+/// Why a certificate and key do not make a TLS identity.
+#[derive(Debug, thiserror::Error)]
+pub enum TlsIdentityError {
+    #[error("--tls-cert: not a PEM certificate chain ({0})")]
+    Chain(tokio_rustls::rustls::pki_types::pem::Error),
+    #[error("--tls-cert: no certificate in the file")]
+    NoCertificate,
+    #[error("--tls-key: not a PEM private key ({0})")]
+    Key(tokio_rustls::rustls::pki_types::pem::Error),
+    #[error("--tls-cert and --tls-key do not make a TLS identity: {0}")]
+    Identity(tokio_rustls::rustls::Error),
+}
+
 /// A TLS acceptor for the certificate chain and private key (PEM), speaking HTTP/2.
-pub(crate) fn tls_acceptor(cert_pem: &[u8], key_pem: &[u8]) -> Result<TlsAcceptor, String> {
+pub(crate) fn tls_acceptor(
+    cert_pem: &[u8],
+    key_pem: &[u8],
+) -> Result<TlsAcceptor, TlsIdentityError> {
     acceptor(cert_pem, key_pem, &[b"h2"])
 }
 
 /// [`tls_acceptor`] for the dashboard: browsers speak HTTP/2 or HTTP/1.1.
-pub(crate) fn tls_acceptor_http(cert_pem: &[u8], key_pem: &[u8]) -> Result<TlsAcceptor, String> {
+pub(crate) fn tls_acceptor_http(
+    cert_pem: &[u8],
+    key_pem: &[u8],
+) -> Result<TlsAcceptor, TlsIdentityError> {
     acceptor(cert_pem, key_pem, &[b"h2", b"http/1.1"])
 }
 
-fn acceptor(cert_pem: &[u8], key_pem: &[u8], alpn: &[&[u8]]) -> Result<TlsAcceptor, String> {
+fn acceptor(
+    cert_pem: &[u8],
+    key_pem: &[u8],
+    alpn: &[&[u8]],
+) -> Result<TlsAcceptor, TlsIdentityError> {
     let chain = CertificateDer::pem_slice_iter(cert_pem)
         .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| format!("--tls-cert: not a PEM certificate chain ({e})"))?;
+        .map_err(TlsIdentityError::Chain)?;
     if chain.is_empty() {
-        return Err("--tls-cert: no certificate in the file".into());
+        return Err(TlsIdentityError::NoCertificate);
     }
-    let key = PrivateKeyDer::from_pem_slice(key_pem)
-        .map_err(|e| format!("--tls-key: not a PEM private key ({e})"))?;
+    let key = PrivateKeyDer::from_pem_slice(key_pem).map_err(TlsIdentityError::Key)?;
     // The process's crypto provider: ring, the only one built in (as tonic's own TLS uses).
     let mut config = ServerConfig::builder()
         .with_no_client_auth()
         .with_single_cert(chain, key)
-        .map_err(|e| format!("--tls-cert and --tls-key do not make a TLS identity: {e}"))?;
+        .map_err(TlsIdentityError::Identity)?;
     config.alpn_protocols = alpn.iter().map(|p| p.to_vec()).collect();
     Ok(TlsAcceptor::from(Arc::new(config)))
 }
@@ -206,11 +228,11 @@ pub(crate) fn tls(
             let first = first_byte(&stream).await?;
             let reason = if first != TLS_HANDSHAKE {
                 refuse(stream, &goaway_speaks_tls()).await;
-                handshake_failure(first, "")
+                handshake_failure(first, None)
             } else {
                 match tokio::time::timeout(FIRST_BYTES, acceptor.accept(stream)).await {
                     Ok(Ok(tls)) => return Some(tls),
-                    Ok(Err(e)) => handshake_failure(first, &e.to_string()),
+                    Ok(Err(e)) => handshake_failure(first, Some(&e)),
                     Err(_) => "the TLS handshake did not finish in time".to_string(),
                 }
             };
@@ -221,11 +243,19 @@ pub(crate) fn tls(
 }
 
 /// Why a TLS handshake failed, and the fix, from the client's first byte and the error.
-fn handshake_failure(first: u8, error: &str) -> String {
+fn handshake_failure(first: u8, error: Option<&io::Error>) -> String {
     if first != TLS_HANDSHAKE {
         return "it spoke plain HTTP/2 to this TLS port: the worker should use https:// and --ca (the authority that signed --tls-cert)".into();
     }
-    if error.contains("alert") {
+    let Some(error) = error else {
+        return "TLS handshake failed".into();
+    };
+    // The client's alert: it refused this coordinator's certificate.
+    let alert = error
+        .get_ref()
+        .and_then(|e| e.downcast_ref::<tokio_rustls::rustls::Error>())
+        .is_some_and(|e| matches!(e, tokio_rustls::rustls::Error::AlertReceived(_)));
+    if alert {
         return format!(
             "the client does not trust this coordinator's certificate ({error}): give the worker --ca with the authority that signed --tls-cert, and connect by a name the certificate lists"
         );
@@ -239,18 +269,19 @@ mod tests {
 
     #[test]
     fn handshake_failures_name_their_fix() {
-        assert!(handshake_failure(b'P', "corrupt").contains("plain HTTP/2"));
-        assert!(
-            handshake_failure(TLS_HANDSHAKE, "received fatal alert: UnknownCA").contains("--ca")
-        );
-        assert!(
-            handshake_failure(TLS_HANDSHAKE, "peer is incompatible").starts_with("TLS handshake")
-        );
+        use tokio_rustls::rustls::{AlertDescription, Error, PeerIncompatible};
+        let io = |e: Error| io::Error::new(io::ErrorKind::InvalidData, e);
+        assert!(handshake_failure(b'P', None).contains("plain HTTP/2"));
+        let unknown_ca = io(Error::AlertReceived(AlertDescription::UnknownCA));
+        assert!(handshake_failure(TLS_HANDSHAKE, Some(&unknown_ca)).contains("--ca"));
+        let incompatible = io(Error::PeerIncompatible(PeerIncompatible::Tls12NotOffered));
+        let said = handshake_failure(TLS_HANDSHAKE, Some(&incompatible));
+        assert!(said.starts_with("TLS handshake") && !said.contains("--ca"));
     }
 
     #[test]
     fn a_bad_identity_is_named() {
-        let error = |cert: &[u8], key: &[u8]| tls_acceptor(cert, key).err().unwrap();
+        let error = |cert: &[u8], key: &[u8]| tls_acceptor(cert, key).err().unwrap().to_string();
         assert!(error(b"", b"").contains("--tls-cert"));
         assert!(error(b"nonsense", b"").contains("--tls-cert"));
     }

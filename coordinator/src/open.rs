@@ -1,29 +1,14 @@
 //! Opening a job: the plan's limits, the journal resumed into a film, what workers are told
-//! about it; and the coordinator's error type.
+//! about it.
 
 use std::collections::HashSet;
 
 use tessera_job::plan::MAX_BATCHES;
-use tessera_job::{BatchId, Film, JobSpec, Plan, RenderSettings, exr};
+use tessera_job::{BatchId, Film, JobSpec, Plan, RenderSettings};
 
+use crate::error::CoordinatorError;
 use crate::events::{Event, Events};
-use crate::journal::{Journal, JournalError, JournalHeader};
-
-#[derive(Debug, thiserror::Error)]
-pub enum CoordinatorError {
-    #[error("{0}")]
-    Config(String),
-    #[error("serving gRPC")]
-    Transport(#[from] tonic::transport::Error),
-    #[error(transparent)]
-    Output(#[from] exr::ExrError),
-    #[error(transparent)]
-    Io(#[from] std::io::Error),
-    #[error(transparent)]
-    Journal(#[from] JournalError),
-    #[error("stopping: {0}")]
-    Persistence(String),
-}
+use crate::journal::{Journal, JournalHeader};
 
 /// The plan's limits: tile side, batch size, samples, and batches in all.
 pub(crate) fn check_plan(

@@ -40,25 +40,44 @@ pub(crate) fn beside(output: &Path, suffix: &str) -> PathBuf {
     output.with_file_name(name)
 }
 
+/// Why an output cannot be written or locked. Each names the path and the fix.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("-o {} is a folder: name a file in it, e.g. -o {}", .output.display(), .output.join("image.exr").display())]
+    IsFolder { output: PathBuf },
+    #[error("cannot write {}: the folder {} does not exist", .output.display(), .folder.display())]
+    NoFolder { output: PathBuf, folder: PathBuf },
+    #[error("cannot write in {} ({source}), so not {} either: choose another -o", .folder.display(), .output.display())]
+    Unwritable {
+        output: PathBuf,
+        folder: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{holder} is rendering {}: wait for it to finish, or choose another -o", .output.display())]
+    Held { output: PathBuf, holder: String },
+    #[error("cannot lock {} ({source})", .path.display())]
+    Lock {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
 /// Check that `output` can be written (a file, in a folder that exists and takes new files)
-/// and lock it. Errors name the path and the fix.
-pub fn lock(output: &Path) -> Result<OutputLock, String> {
-    let shown = output.display();
+/// and lock it.
+pub fn lock(output: &Path) -> Result<OutputLock, OutputError> {
+    let owned = || output.to_path_buf();
     if output.is_dir() {
-        return Err(format!(
-            "-o {shown} is a folder: name a file in it, e.g. -o {}",
-            output.join("image.exr").display()
-        ));
+        return Err(OutputError::IsFolder { output: owned() });
     }
     let folder = match output.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
     if !folder.is_dir() {
-        return Err(format!(
-            "cannot write {shown}: the folder {} does not exist",
-            folder.display()
-        ));
+        return Err(OutputError::NoFolder {
+            output: owned(),
+            folder,
+        });
     }
     let path = lock_path(output);
     let mut file = OpenOptions::new()
@@ -67,11 +86,10 @@ pub fn lock(output: &Path) -> Result<OutputLock, String> {
         .create(true)
         .truncate(false)
         .open(&path)
-        .map_err(|e| {
-            format!(
-                "cannot write in {} ({e}), so not {shown} either: choose another -o",
-                folder.display()
-            )
+        .map_err(|source| OutputError::Unwritable {
+            output: owned(),
+            folder: folder.clone(),
+            source,
         })?;
     match file.try_lock() {
         Ok(()) => {}
@@ -84,12 +102,13 @@ pub fn lock(output: &Path) -> Result<OutputLock, String> {
             } else {
                 format!("another tessera ({holder})")
             };
-            return Err(format!(
-                "{holder} is rendering {shown}: wait for it to finish, or choose another -o"
-            ));
+            return Err(OutputError::Held {
+                output: owned(),
+                holder,
+            });
         }
-        Err(std::fs::TryLockError::Error(e)) => {
-            return Err(format!("cannot lock {} ({e})", path.display()));
+        Err(std::fs::TryLockError::Error(source)) => {
+            return Err(OutputError::Lock { path, source });
         }
     }
     // Who holds it, for the message another run prints.
@@ -148,9 +167,10 @@ mod tests {
         assert!(lock_path(&out).exists());
         let second = lock(&out).unwrap_err();
         assert!(
-            second.contains("is rendering") && second.contains("pid"),
+            matches!(&second, OutputError::Held { holder, .. } if holder.contains("pid")),
             "{second}"
         );
+        assert!(second.to_string().contains("is rendering"), "{second}");
         // Another output in the same folder is not locked.
         drop(lock(&dir.join("b.exr")).unwrap());
         drop(held);
@@ -162,9 +182,12 @@ mod tests {
     #[test]
     fn unwritable_outputs_are_named_before_rendering() {
         let dir = temp("paths");
-        assert!(lock(&dir).unwrap_err().contains("is a folder"));
+        let folder = lock(&dir).unwrap_err();
+        assert!(matches!(folder, OutputError::IsFolder { .. }), "{folder}");
+        assert!(folder.to_string().contains("is a folder"));
         let missing = lock(&dir.join("no/such/x.exr")).unwrap_err();
-        assert!(missing.contains("does not exist"), "{missing}");
+        assert!(matches!(missing, OutputError::NoFolder { .. }), "{missing}");
+        assert!(missing.to_string().contains("does not exist"), "{missing}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

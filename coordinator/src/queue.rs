@@ -1,7 +1,12 @@
-//! The long-lived coordinator: a durable queue of jobs in a state folder, served to workers
-//! that stay connected between jobs.
+//! The service's queue of jobs: every job, whoever submitted it, is opened, checkpointed and
+//! retired here, by one path.
 //!
-//! The state folder holds:
+//! A long-lived coordinator keeps its queue durable in a state folder (the *store*), served to
+//! workers that stay connected between jobs. A one-job run (`tessera render`,
+//! `tessera coordinator SCENE`) runs the same queue with no store: its one job carries its own
+//! [`JobFiles`] (the journal in `OUT.exr.tessera/`, the image at `-o`).
+//!
+//! The store holds:
 //! - `queue.json`: every job's [`JobRecord`] (id, name, priority, phase, order, size), written
 //!   atomically on every change;
 //! - `chunks/<sha256>`: bundle chunks uploaded by `tessera submit`, shared by jobs, removed once
@@ -21,38 +26,44 @@ use std::time::{Duration, Instant, SystemTime};
 
 use prost::Message;
 use tessera_job::bundle::{ChunkHash, Manifest};
-use tessera_job::identity::{hex, short_id as short};
+use tessera_job::identity::hex;
 use tessera_job::{JobSpec, Plan, RenderSettings, exr};
 use tessera_proto::SubmitJobRequest;
 
 use crate::bundles::BundleServer;
+use crate::error::{CoordinatorError, QueueError};
 use crate::events::{Event, Events};
 use crate::farm::{Farm, FarmJob, JobRecord, LiveJob, Phase};
+use crate::files::JobFiles;
 use crate::job::JobState;
-use crate::journal::{Journal, JournalWriter};
+use crate::journal::{Durable, Journal, JournalWriter};
 use crate::open::{check_plan, resume, wire_job};
 
 /// The queue file in the state folder.
 pub(crate) const QUEUE_FILE: &str = "queue.json";
 
-/// How a long-lived coordinator is set up.
+/// How the service is set up.
 #[derive(Clone, Debug)]
 pub struct ServiceConfig {
-    pub state_dir: PathBuf,
+    /// The durable queue's folder (a long-lived coordinator); `None`: a one-job run, whose job
+    /// keeps its own files.
+    pub store: Option<PathBuf>,
     /// The shared token every call and every dashboard control must present; `None`: none.
     pub token: Option<String>,
     /// TLS certificate chain and private key (PEM), for gRPC and the dashboard alike.
     pub tls: Option<(Vec<u8>, Vec<u8>)>,
     /// The size of the chunks bundles are served to workers in.
     pub chunk_bytes: usize,
-    /// How often every live job's journal is compacted to one snapshot.
-    pub checkpoint: Duration,
+    /// How often every live job is checkpointed (its journal compacted to one snapshot, and the
+    /// image of a job that asks for it written); `None`: only at the end and on shutdown.
+    pub checkpoint: Option<Duration>,
 }
 
 /// The queue, shared by the gRPC services, the dashboard and the run loop.
 pub(crate) struct Queue {
     pub farm: Arc<Mutex<Farm>>,
-    pub dir: PathBuf,
+    /// The durable queue's folder; `None` for a one-job run.
+    pub store: Option<PathBuf>,
     pub chunk_bytes: usize,
     pub events: Events,
     pub token: Option<String>,
@@ -72,10 +83,10 @@ fn unix_now() -> u64 {
 }
 
 impl Queue {
-    pub fn new(farm: Arc<Mutex<Farm>>, config: &ServiceConfig, events: Events) -> Queue {
+    pub fn new(config: &ServiceConfig, events: Events) -> Queue {
         Queue {
-            farm,
-            dir: config.state_dir.clone(),
+            farm: Arc::new(Mutex::new(Farm::new())),
+            store: config.store.clone(),
             chunk_bytes: config.chunk_bytes,
             events,
             token: config.token.clone(),
@@ -86,65 +97,63 @@ impl Queue {
         }
     }
 
-    fn chunk_path(&self, hash: &ChunkHash) -> PathBuf {
-        self.dir.join("chunks").join(hex(hash))
+    /// The store's folder; submissions and uploads need one.
+    fn store(&self) -> std::io::Result<&std::path::Path> {
+        self.store.as_deref().ok_or_else(|| {
+            std::io::Error::other("this coordinator serves one job and keeps no queue")
+        })
     }
 
-    fn job_dir(&self, id: &str) -> PathBuf {
-        self.dir.join("jobs").join(id)
+    fn chunk_path(&self, hash: &ChunkHash) -> std::io::Result<PathBuf> {
+        Ok(self.store()?.join("chunks").join(hex(hash)))
     }
 
-    pub fn image_path(&self, id: &str) -> PathBuf {
-        self.job_dir(id).join("image.exr")
+    fn job_dir(&self, id: &str) -> std::io::Result<PathBuf> {
+        Ok(self.store()?.join("jobs").join(id))
+    }
+
+    /// Where job `id`'s image is (or will be) written.
+    pub fn image_path(&self, id: &str) -> Option<PathBuf> {
+        let farm = self.farm.lock().expect("farm lock");
+        let i = farm.find(id).ok()?;
+        Some(farm.job(i).files.image.clone())
     }
 
     pub fn has_chunk(&self, hash: &ChunkHash) -> bool {
-        self.chunk_path(hash).is_file()
+        self.chunk_path(hash).is_ok_and(|p| p.is_file())
     }
 
     /// Store a chunk (checked against its hash by the caller), durably.
     pub fn put_chunk(&self, hash: &ChunkHash, bytes: &[u8]) -> std::io::Result<()> {
-        let path = self.chunk_path(hash);
+        let path = self.chunk_path(hash)?;
         if path.is_file() {
             return Ok(());
         }
-        std::fs::create_dir_all(self.dir.join("chunks"))?;
+        std::fs::create_dir_all(self.store()?.join("chunks"))?;
         exr::write_atomically(&path, |w| std::io::Write::write_all(w, bytes))
     }
 
-    fn read_chunk(&self, hash: &ChunkHash) -> Result<Vec<u8>, String> {
-        let path = self.chunk_path(hash);
-        let bytes = std::fs::read(&path).map_err(|e| {
-            format!(
-                "chunk {} is not on the coordinator ({e}): upload it",
-                hex(hash)
-            )
+    fn read_chunk(&self, hash: &ChunkHash) -> Result<Vec<u8>, QueueError> {
+        let path = self.chunk_path(hash)?;
+        let bytes = std::fs::read(&path).map_err(|source| QueueError::ChunkMissing {
+            hash: hex(hash),
+            source,
         })?;
         if tessera_job::bundle::chunk_hash(&bytes) != *hash {
-            return Err(format!("{} does not match its hash", path.display()));
+            return Err(QueueError::ChunkCorrupt { path });
         }
         Ok(bytes)
     }
 
     /// Check a submission (blocking: it reads the bundle's chunks and checks the scene).
-    pub(crate) fn check(&self, request: &SubmitJobRequest) -> Result<Checked, String> {
-        let manifest = Manifest::try_from(
-            request
-                .manifest
-                .clone()
-                .ok_or("the submission has no bundle manifest")?,
-        )
-        .map_err(|e| format!("the bundle's manifest: {e}"))?;
-        let bundle = manifest
-            .assemble(|h| self.read_chunk(h))
-            .map_err(|e| e.to_string())?;
-        let description = tessera_scene::load(&bundle).map_err(|e| e.to_string())?;
-        let settings = RenderSettings::try_from(
-            request
-                .settings
-                .ok_or("the submission carries no render settings")?,
-        )
-        .map_err(|e| format!("the settings: {e}"))?;
+    pub(crate) fn check(&self, request: &SubmitJobRequest) -> Result<Checked, QueueError> {
+        let manifest = Manifest::try_from(request.manifest.clone().ok_or(QueueError::NoManifest)?)
+            .map_err(QueueError::Manifest)?;
+        // The bundle's reader takes its chunks' failures in words.
+        let bundle = manifest.assemble(|h| self.read_chunk(h).map_err(|e| e.to_string()))?;
+        let description = tessera_scene::load(&bundle)?;
+        let settings = RenderSettings::try_from(request.settings.ok_or(QueueError::NoSettings)?)
+            .map_err(QueueError::Settings)?;
         let (width, height) = (description.width, description.height);
         check_plan(
             width,
@@ -152,8 +161,7 @@ impl Queue {
             &settings,
             request.tile_size,
             request.batch_spp,
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         let spec = JobSpec {
             bundle_hash: bundle.content_hash(),
             width,
@@ -167,17 +175,21 @@ impl Queue {
         } else {
             request.name.trim().chars().take(128).collect()
         };
-        Ok(Checked { bundle, spec, name })
+        Ok(Checked {
+            bundle: Arc::new(bundle),
+            spec,
+            name,
+        })
     }
 
-    /// Open a checked job (blocking: it opens the journal, resuming it if there is one).
+    /// Open a checked job (blocking: it opens the journal, resuming it if there is one): the
+    /// one path by which every job, queued or a one-job run's, becomes live.
     pub(crate) fn open(
         &self,
         checked: Checked,
-        request: &SubmitJobRequest,
-        record: Option<JobRecord>,
-        seq: u64,
-    ) -> Result<FarmJob, String> {
+        files: JobFiles,
+        admission: Admission,
+    ) -> Result<FarmJob, CoordinatorError> {
         let Checked { bundle, spec, name } = checked;
         let id = spec.queued_id();
         let settings = spec.settings;
@@ -188,17 +200,20 @@ impl Queue {
             settings.spp,
             spec.batch_spp,
         );
-        let journal_dir = self.job_dir(&id).join("journal");
-        let (journal, film, merged) =
-            resume(Some(&journal_dir), false, &spec, &mut plan, &self.events)
-                .map_err(|e| e.to_string())?;
+        let (journal, film, merged) = resume(
+            files.journal.as_deref(),
+            admission.fresh,
+            &spec,
+            &mut plan,
+            &self.events,
+        )?;
         let state = JobState::new(plan, film, &merged);
-        let record = record.unwrap_or(JobRecord {
+        let record = admission.record.unwrap_or(JobRecord {
             id: id.clone(),
             name,
-            priority: request.priority,
+            priority: admission.priority,
             phase: Phase::Active,
-            seq,
+            seq: admission.seq,
             submitted_unix: unix_now(),
             width: spec.width,
             height: spec.height,
@@ -207,15 +222,18 @@ impl Queue {
             samples_total: state.total_samples(),
         });
         if record.id != id {
-            return Err(format!(
+            return Err(CoordinatorError::Config(format!(
                 "the queue names job {} but its submission is job {id}",
                 record.id
-            ));
+            )));
         }
         let wire = wire_job(&spec, id.clone());
-        let bundle = Arc::new(BundleServer::new(Arc::new(bundle), self.chunk_bytes));
+        let bundle = Arc::new(BundleServer::new(bundle, self.chunk_bytes));
         Ok(FarmJob {
             record,
+            files,
+            resumed_batches: merged.len() as u64,
+            ended: None,
             live: Some(LiveJob::new(
                 spec,
                 state,
@@ -224,6 +242,12 @@ impl Queue {
                 journal.map(JournalWriter::start),
             )),
         })
+    }
+
+    /// The next submission's place in the order.
+    pub(crate) fn next_seq(&self) -> u64 {
+        let farm = self.farm.lock().expect("farm lock");
+        farm.jobs().iter().map(|j| j.record.seq).max().unwrap_or(0) + 1
     }
 
     /// The queue file's contents now.
@@ -238,12 +262,16 @@ impl Queue {
             .collect()
     }
 
-    /// Write the queue file (atomically).
-    fn save(&self) -> Result<(), String> {
-        let json = serde_json::to_vec_pretty(&self.records()).map_err(|e| e.to_string())?;
-        let path = self.dir.join(QUEUE_FILE);
-        exr::write_atomically(&path, |w| std::io::Write::write_all(w, &json))
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))
+    /// Write the queue file (atomically), if the queue is kept.
+    fn save(&self) -> Result<(), CoordinatorError> {
+        let Some(store) = &self.store else {
+            return Ok(());
+        };
+        let path = store.join(QUEUE_FILE);
+        serde_json::to_vec_pretty(&self.records())
+            .map_err(std::io::Error::other)
+            .and_then(|json| exr::write_atomically(&path, |w| std::io::Write::write_all(w, &json)))
+            .map_err(|source| CoordinatorError::QueueFile { path, source })
     }
 
     /// Queue a submitted job (or find it queued already). Returns its index and whether it was
@@ -251,34 +279,43 @@ impl Queue {
     pub async fn submit(
         self: &Arc<Self>,
         request: SubmitJobRequest,
-    ) -> Result<(usize, bool), String> {
+    ) -> Result<(usize, bool), QueueError> {
         let _writing = self.writing.lock().await;
-        let seq = {
-            let farm = self.farm.lock().expect("farm lock");
-            farm.jobs().iter().map(|j| j.record.seq).max().unwrap_or(0) + 1
-        };
+        let seq = self.next_seq();
         let queue = self.clone();
         let opened = tokio::task::spawn_blocking(move || {
             let checked = queue.check(&request)?;
             let id = checked.spec.queued_id();
             if let Ok(i) = queue.farm.lock().expect("farm lock").find(&id) {
-                return Ok::<_, String>(Err(i));
+                return Ok::<_, QueueError>(Err(i));
             }
             // The submission first, then the journal, then the queue file that names it.
-            let dir = queue.job_dir(&id);
-            std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
-            exr::write_atomically(&dir.join("job.pb"), |w| {
-                std::io::Write::write_all(w, &request.encode_to_vec())
-            })
-            .map_err(|e| format!("cannot keep the submission: {e}"))?;
-            Ok(Ok(queue.open(checked, &request, None, seq)?))
+            let dir = queue.job_dir(&id)?;
+            std::fs::create_dir_all(&dir)
+                .and_then(|()| {
+                    exr::write_atomically(&dir.join("job.pb"), |w| {
+                        std::io::Write::write_all(w, &request.encode_to_vec())
+                    })
+                })
+                .map_err(QueueError::KeepSubmission)?;
+            let admission = Admission {
+                priority: request.priority,
+                seq,
+                ..Admission::default()
+            };
+            let job = queue.open(checked, JobFiles::queued(dir), admission)?;
+            Ok(Ok(job))
         })
         .await
-        .map_err(|e| e.to_string())??;
-        let job = match opened {
-            Ok(job) => job,
-            Err(existing) => return Ok((existing, true)),
-        };
+        .map_err(|e| std::io::Error::other(e.to_string()))??;
+        match opened {
+            Ok(job) => Ok((self.admit(job)?, false)),
+            Err(existing) => Ok((existing, true)),
+        }
+    }
+
+    /// An opened job joins the farm (and the queue file); returns its index.
+    pub(crate) fn admit(&self, job: FarmJob) -> Result<usize, CoordinatorError> {
         let mut farm = self.farm.lock().expect("farm lock");
         let event = Event::JobQueued {
             job_id: job.record.id.clone(),
@@ -291,7 +328,7 @@ impl Queue {
         self.save()?;
         (self.events)(event);
         self.changed.notify_one();
-        Ok((index, false))
+        Ok(index)
     }
 
     /// Pause, resume, cancel or reprioritise a job; returns its index.
@@ -300,7 +337,7 @@ impl Queue {
         id: &str,
         action: tessera_proto::JobAction,
         priority: i32,
-    ) -> Result<usize, String> {
+    ) -> Result<usize, QueueError> {
         use tessera_proto::JobAction;
         let _writing = self.writing.lock().await;
         let (index, event) = {
@@ -311,17 +348,16 @@ impl Queue {
             let finished = matches!(phase, Phase::Done | Phase::Cancelled);
             match action {
                 _ if finished => {
-                    return Err(format!(
-                        "job {} is {} already",
-                        short(&job.record.id),
-                        job.state_name()
-                    ));
+                    return Err(QueueError::Ended {
+                        id: job.record.id.clone(),
+                        state: job.state_name(),
+                    });
                 }
                 JobAction::Pause => job.record.phase = Phase::Paused,
                 JobAction::Resume => job.record.phase = Phase::Active,
                 JobAction::Cancel => job.record.phase = Phase::Cancelled,
                 JobAction::Priority => job.record.priority = priority,
-                JobAction::Unspecified => return Err("no action given".into()),
+                JobAction::Unspecified => return Err(QueueError::NoAction),
             }
             let what = match action {
                 JobAction::Priority => format!("priority {priority}"),
@@ -346,38 +382,43 @@ impl Queue {
         Ok(index)
     }
 
-    /// A job done or cancelled leaves the farm: its image is written to its folder (if it has
-    /// any sample), then it stops being live (its journal removed, its bundle's chunks freed if
-    /// no live job shares them). Its phase is set already, so its film takes no more merges; it
-    /// stays live until its image is on disk, so that a fetch meanwhile still finds it.
-    async fn retire(&self, index: usize) -> Result<(), String> {
-        let (film, stamp, id) = {
+    /// A job done or cancelled leaves the farm: its image is written (if it has any sample),
+    /// then it stops being live (its journal removed unless the job keeps it, its bundle's
+    /// chunks freed if no live job shares them). Its phase is set already, so its film takes no
+    /// more merges; it stays live until its image is on disk, so that a fetch meanwhile still
+    /// finds it.
+    async fn retire(&self, index: usize) -> Result<(), CoordinatorError> {
+        let (image, compacted) = {
             let farm = self.farm.lock().expect("farm lock");
             let job = farm.job(index);
             let Some(live) = &job.live else {
                 return Ok(());
             };
-            let stamp = exr::Stamp {
-                image_id: live.spec.image_id(),
-                samples: live.state.counters().samples_merged,
-            };
-            (live.state.film().clone(), stamp, job.record.id.clone())
+            // A kept journal is compacted, so that adding samples later reads one snapshot.
+            let compacted = job
+                .files
+                .keep_journal
+                .then(|| live.journal.as_ref().map(|j| compact(j, live)))
+                .flatten();
+            (JobImage::of(job, live), compacted)
         };
-        let image = self.image_path(&id);
-        if stamp.samples > 0 {
-            tokio::task::spawn_blocking(move || exr::write_film(&image, &film, &stamp))
-                .await
-                .map_err(|e| e.to_string())?
-                .map_err(|e| e.to_string())?;
+        image.write().await?;
+        if let Some(wait) = compacted {
+            wait.await?;
         }
-        let live = self.farm.lock().expect("farm lock").retire(index);
+        let (live, journal_dir) = {
+            let mut farm = self.farm.lock().expect("farm lock");
+            let live = farm.retire(index, Instant::now());
+            let files = &farm.job(index).files;
+            (live, files.journal.clone().filter(|_| !files.keep_journal))
+        };
         // The journal's writer stops before its file goes.
         drop(live);
-        let journal_dir = self.job_dir(&id).join("journal");
-        tokio::task::spawn_blocking(move || Journal::remove(&journal_dir))
-            .await
-            .map_err(|e| e.to_string())?
-            .map_err(|e| e.to_string())?;
+        if let Some(dir) = journal_dir {
+            tokio::task::spawn_blocking(move || Journal::remove(&dir))
+                .await
+                .map_err(|e| std::io::Error::other(e.to_string()))??;
+        }
         self.save()?;
         self.free_chunks();
         Ok(())
@@ -385,6 +426,9 @@ impl Queue {
 
     /// Remove the chunks no live job's bundle uses.
     fn free_chunks(&self) {
+        let Ok(store) = self.store() else {
+            return;
+        };
         let keep: std::collections::HashSet<String> = {
             let farm = self.farm.lock().expect("farm lock");
             farm.jobs()
@@ -396,7 +440,7 @@ impl Queue {
                 .map(|h| hex(&h))
                 .collect()
         };
-        let Ok(entries) = std::fs::read_dir(self.dir.join("chunks")) else {
+        let Ok(entries) = std::fs::read_dir(store.join("chunks")) else {
             return;
         };
         for e in entries.flatten() {
@@ -407,56 +451,48 @@ impl Queue {
         }
     }
 
-    pub(crate) fn read_request(&self, id: &str) -> Result<SubmitJobRequest, String> {
-        let path = self.job_dir(id).join("job.pb");
-        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        SubmitJobRequest::decode(bytes.as_slice()).map_err(|e| format!("{}: {e}", path.display()))
+    pub(crate) fn read_request(&self, id: &str) -> Result<SubmitJobRequest, QueueError> {
+        let path = self.job_dir(id)?.join("job.pb");
+        let bytes = std::fs::read(&path).map_err(|source| QueueError::ReadSubmission {
+            path: path.clone(),
+            source,
+        })?;
+        SubmitJobRequest::decode(bytes.as_slice())
+            .map_err(|source| QueueError::DecodeSubmission { path, source })
     }
 
     /// The job's image now, as a file to read: its final image, or the current one written
     /// to a temporary file (`true`: remove it once read).
-    pub async fn image(&self, id: &str) -> Result<(PathBuf, bool), String> {
-        let (film, stamp, job_id) = {
+    pub async fn image(&self, id: &str) -> Result<(PathBuf, bool), QueueError> {
+        let (current, job_id, final_image) = {
             let farm = self.farm.lock().expect("farm lock");
             let job = farm.job(farm.find(id)?);
-            match &job.live {
-                None => (None, None, job.record.id.clone()),
-                Some(live) => (
-                    Some(live.state.film().clone()),
-                    Some(exr::Stamp {
-                        image_id: live.spec.image_id(),
-                        samples: live.state.counters().samples_merged,
-                    }),
-                    job.record.id.clone(),
-                ),
-            }
+            let current = job.live.as_ref().map(|live| JobImage::of(job, live));
+            (current, job.record.id.clone(), job.files.image.clone())
         };
-        let (Some(film), Some(stamp)) = (film, stamp) else {
-            let path = self.image_path(&job_id);
-            return if path.is_file() {
-                Ok((path, false))
+        let Some(mut current) = current else {
+            return if final_image.is_file() {
+                Ok((final_image, false))
             } else {
-                Err(format!(
-                    "job {} ended with no sample merged: it has no image",
-                    short(&job_id)
-                ))
+                Err(QueueError::NoImage(job_id))
             };
         };
-        if stamp.samples == 0 {
-            return Err(format!("job {} has no sample merged yet", short(&job_id)));
+        if current.stamp.samples == 0 {
+            return Err(QueueError::NoSampleYet(job_id));
         }
         let n = self.fetches.fetch_add(1, Ordering::Relaxed);
-        let path = self.job_dir(&job_id).join(format!("fetch-{n}.exr"));
-        let out = path.clone();
-        tokio::task::spawn_blocking(move || exr::write_film(&out, &film, &stamp))
-            .await
-            .map_err(|e| e.to_string())?
-            .map_err(|e| e.to_string())?;
+        let folder = final_image
+            .parent()
+            .map_or_else(PathBuf::new, std::path::Path::to_path_buf);
+        current.path = folder.join(format!("fetch-{n}.exr"));
+        current.preview = None;
+        let path = current.path.clone();
+        current.write().await?;
         Ok((path, true))
     }
 
     /// Retire every live job that is complete.
-    pub(crate) async fn retire_completed(&self) -> Result<(), String> {
+    pub(crate) async fn retire_completed(&self) -> Result<(), CoordinatorError> {
         let complete: Vec<usize> = {
             let mut farm = self.farm.lock().expect("farm lock");
             let mut out = Vec::new();
@@ -471,47 +507,119 @@ impl Queue {
         for i in complete {
             let started = self.started;
             self.retire(i).await?;
-            let (id, name, samples) = {
+            let (id, name, samples, image) = {
                 let farm = self.farm.lock().expect("farm lock");
-                let r = &farm.job(i).record;
-                (r.id.clone(), r.name.clone(), r.samples_done)
+                let job = farm.job(i);
+                let r = &job.record;
+                (
+                    r.id.clone(),
+                    r.name.clone(),
+                    r.samples_done,
+                    job.files.image.clone(),
+                )
             };
             (self.events)(Event::JobDone {
-                job_id: id.clone(),
+                job_id: id,
                 name,
                 samples,
                 seconds: started.elapsed().as_secs_f64(),
-                image: self.image_path(&id),
+                image,
             });
         }
         Ok(())
     }
 
-    /// Compact every live job's journal to one snapshot.
-    pub(crate) async fn compact_all(&self) -> Result<(), String> {
-        let waits: Vec<_> = {
+    /// Checkpoint every live job: its journal compacted to one snapshot, and the current image
+    /// of a job that asks for one written.
+    ///
+    /// The films are not copied under the lock: a clone shares every tile's sums, and a merge
+    /// during the writes copies only the tile it changes (see [`tessera_job::Film`]).
+    pub(crate) async fn checkpoint_all(&self) -> Result<(), CoordinatorError> {
+        let (images, waits): (Vec<_>, Vec<_>) = {
             let farm = self.farm.lock().expect("farm lock");
             farm.jobs()
                 .iter()
-                .filter_map(|j| j.live.as_ref())
-                .filter_map(|l| {
-                    l.journal
-                        .as_ref()
-                        .map(|j| j.queue_compact(l.state.film().clone(), l.state.coverage()))
+                .filter_map(|j| j.live.as_ref().map(|l| (j, l)))
+                .map(|(job, live)| {
+                    // Queued under the lock: every append before it is in the snapshot.
+                    let wait = live.journal.as_ref().map(|j| compact(j, live));
+                    let image = job
+                        .files
+                        .image_at_checkpoints
+                        .then(|| JobImage::of(job, live));
+                    (image, wait)
                 })
-                .collect()
+                .unzip()
         };
-        for w in waits {
-            w.await
-                .unwrap_or_else(|_| Err("the journal thread is gone".into()))?;
+        for image in images.into_iter().flatten() {
+            image.write().await?;
+        }
+        for wait in waits.into_iter().flatten() {
+            wait.await?;
         }
         Ok(())
     }
 }
 
+/// A job's journal compaction, queued now (under the farm's lock).
+fn compact(journal: &JournalWriter, live: &LiveJob) -> Durable {
+    journal.queue_compact(live.state.film().clone(), live.state.coverage())
+}
+
+/// A job's image as it stands, to be written away from the farm's lock.
+struct JobImage {
+    film: tessera_job::Film,
+    stamp: exr::Stamp,
+    path: PathBuf,
+    preview: Option<PathBuf>,
+}
+
+impl JobImage {
+    fn of(job: &FarmJob, live: &LiveJob) -> JobImage {
+        JobImage {
+            film: live.state.film().clone(),
+            stamp: exr::Stamp {
+                image_id: live.spec.image_id(),
+                samples: live.state.counters().samples_merged,
+            },
+            path: job.files.image.clone(),
+            preview: job.files.preview.clone(),
+        }
+    }
+
+    /// Write the EXR (and the preview), atomically. An image with no sample in it says
+    /// nothing: it is not written (and does not replace whatever was there).
+    async fn write(self) -> Result<(), CoordinatorError> {
+        if self.stamp.samples == 0 {
+            return Ok(());
+        }
+        tokio::task::spawn_blocking(move || {
+            exr::write_film(&self.path, &self.film, &self.stamp)?;
+            if let Some(png) = &self.preview {
+                tessera_job::preview::write_png(png, &self.film)?;
+            }
+            Ok::<_, exr::ExrError>(())
+        })
+        .await
+        .map_err(|e| std::io::Error::other(e.to_string()))??;
+        Ok(())
+    }
+}
+
+/// How a job enters the queue: its order and priority, and whether its journal starts over.
+#[derive(Default)]
+pub(crate) struct Admission {
+    pub priority: i32,
+    pub seq: u64,
+    /// Discard an existing journal and start over.
+    pub fresh: bool,
+    /// The queue file's record of a job reopened at start.
+    pub record: Option<JobRecord>,
+}
+
 /// A submission, checked.
 pub(crate) struct Checked {
-    bundle: tessera_job::Bundle,
-    spec: JobSpec,
-    name: String,
+    pub bundle: Arc<tessera_job::Bundle>,
+    pub spec: JobSpec,
+    pub name: String,
 }

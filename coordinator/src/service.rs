@@ -18,7 +18,7 @@ use crate::bundles::BundleServer;
 use crate::events::{Event, Events};
 use crate::farm::Farm;
 use crate::job::{RequestError, SubmitOutcome};
-use crate::journal::Coverage;
+use crate::journal::{Coverage, JournalFailure};
 
 /// Milliseconds a worker with nothing to do waits before asking again.
 pub const RETRY_AFTER_MS: u32 = 200;
@@ -30,7 +30,7 @@ pub struct CoordinatorService {
     /// fails.
     pub(crate) merged: Arc<tokio::sync::Notify>,
     /// Set when a journal cannot be written: the coordinator must stop.
-    pub(crate) failure: Arc<Mutex<Option<String>>>,
+    pub(crate) failure: Arc<Mutex<Option<JournalFailure>>>,
 }
 
 fn peer<T>(r: &Request<T>) -> String {
@@ -160,12 +160,12 @@ impl Coordinator for CoordinatorService {
         let address = peer(&request);
         let r = request.into_inner();
         let bundle = self.bundle_for(&r.worker_id, &r.bundle_hash, &address)?;
-        let hashes = bundle.check_request(&r.chunks).await.map_err(|reason| {
+        let hashes = bundle.check_request(&r.chunks).await.map_err(|e| {
             (self.events)(Event::RequestRejected {
                 address: address.clone(),
-                reason: reason.clone(),
+                reason: e.to_string(),
             });
-            Status::invalid_argument(reason)
+            Status::invalid_argument(e.to_string())
         })?;
         Ok(Response::new(bundle.stream(hashes)))
     }
@@ -240,6 +240,7 @@ impl Coordinator for CoordinatorService {
         let mut merged = Vec::with_capacity(r.batches.len());
         let mut durable = Vec::new();
         let mut refused: Option<Status> = None;
+        let mut progressed: Vec<String> = Vec::new();
         let job_done = {
             let mut farm = self.farm();
             for b in r.batches {
@@ -284,13 +285,18 @@ impl Coordinator for CoordinatorService {
                         b.sums,
                     ));
                 }
+                if outcome == SubmitOutcome::Merged {
+                    progressed.push(b.job_id.clone());
+                }
                 merged.push(outcome == SubmitOutcome::Merged);
             }
             self.flush_events(&mut farm);
-            if farm.is_single()
-                && let Some(live) = farm.jobs().first().and_then(|j| j.live.as_ref())
-            {
-                (self.events)(live.state.progress());
+            // Each job that merged something: where it stands (a one-job run's progress bar).
+            progressed.dedup();
+            for id in &progressed {
+                if let Some(live) = farm.live(id) {
+                    (self.events)(live.state.progress());
+                }
             }
             farm.done()
         };
@@ -301,10 +307,7 @@ impl Coordinator for CoordinatorService {
         }
         // Acknowledge only once every merged batch is durable.
         for wait in durable {
-            let result = wait
-                .await
-                .unwrap_or_else(|_| Err("the journal thread is gone".into()));
-            if let Err(e) = result {
+            if let Err(e) = wait.await {
                 *self.failure.lock().expect("failure lock") = Some(e.clone());
                 self.merged.notify_one();
                 return Err(Status::unavailable(format!(

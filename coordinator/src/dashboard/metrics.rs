@@ -18,7 +18,7 @@ fn counter(registry: &mut Registry, name: &str, help: &str, value: u64) {
     registry.register(name, help, c);
 }
 
-pub(crate) fn encode_farm(queue: &Queue) -> Result<String, String> {
+pub(crate) fn encode_farm(queue: &Queue) -> Result<String, std::fmt::Error> {
     let mut registry = Registry::default();
     let (counters, states, workers, rate) = {
         let farm = queue.farm.lock().expect("farm lock");
@@ -96,6 +96,6 @@ pub(crate) fn encode_farm(queue: &Queue) -> Result<String, String> {
         journal::commit_latency().clone(),
     );
     let mut text = String::new();
-    encode(&mut text, &registry).map_err(|e| e.to_string())?;
+    encode(&mut text, &registry)?;
     Ok(text)
 }

@@ -30,8 +30,8 @@ use tessera_proto::JobAction;
 use tessera_proto::auth::TokenCheck;
 use tokio::net::TcpListener;
 
+use crate::error::CoordinatorError;
 use crate::events::{Event, Events};
-use crate::open::CoordinatorError;
 use crate::queue::Queue;
 
 /// The cookie the login sets.
@@ -131,7 +131,7 @@ async fn job_page(
     let found = d.queue.farm.lock().expect("farm lock").find(&id);
     match found {
         Ok(_) => page(&d, &headers, q, &format!("/jobs/{id}"), pages::job(&id)),
-        Err(e) if d.allowed(&headers) => (StatusCode::NOT_FOUND, e).into_response(),
+        Err(e) if d.allowed(&headers) => (StatusCode::NOT_FOUND, e.to_string()).into_response(),
         Err(_) => page(&d, &headers, q, &format!("/jobs/{id}"), String::new()),
     }
 }
@@ -177,7 +177,7 @@ async fn metrics_text(State(d): State<Dashboard>, headers: HeaderMap) -> Respons
             text,
         )
             .into_response(),
-        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, e).into_response(),
+        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, e.to_string()).into_response(),
     }
 }
 
@@ -209,7 +209,7 @@ async fn job_stream(
     };
     match found {
         Ok(id) => views::job_stream(d.queue.clone(), d.errors.clone(), id).into_response(),
-        Err(e) => (StatusCode::NOT_FOUND, e).into_response(),
+        Err(e) => (StatusCode::NOT_FOUND, e.to_string()).into_response(),
     }
 }
 
@@ -250,7 +250,7 @@ async fn control(
             let farm = d.queue.farm.lock().expect("farm lock");
             axum::Json(views::job_json(&farm, i)).into_response()
         }
-        Err(e) => (StatusCode::CONFLICT, e).into_response(),
+        Err(e) => (StatusCode::CONFLICT, e.to_string()).into_response(),
     }
 }
 
@@ -331,8 +331,7 @@ pub(crate) fn serve(
     let sampler = tokio::spawn(views::sample_errors(queue.clone(), errors));
     let task = match tls {
         Some((cert, key)) => {
-            let acceptor =
-                crate::listener::tls_acceptor_http(cert, key).map_err(CoordinatorError::Config)?;
+            let acceptor = crate::listener::tls_acceptor_http(cert, key)?;
             let l = TlsListener {
                 tcp: listener,
                 acceptor,

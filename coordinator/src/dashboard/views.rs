@@ -187,10 +187,12 @@ pub(crate) fn job_stream(queue: Arc<Queue>, errors: Arc<ErrorHistory>, id: Strin
                 }
                 Source::Retired if !sent_retired => {
                     sent_retired = true;
-                    let path = queue.image_path(&id);
-                    tokio::task::spawn_blocking(move || retired_tiles(&path))
-                        .await
-                        .unwrap_or_default()
+                    match queue.image_path(&id) {
+                        Some(path) => tokio::task::spawn_blocking(move || retired_tiles(&path))
+                            .await
+                            .unwrap_or_default(),
+                        None => Vec::new(),
+                    }
                 }
                 Source::Retired => Vec::new(),
             };
