@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
-use tessera_coordinator::{Event as CoordinatorEvent, Events, Severity};
+use tessera_coordinator::{Event as CoordinatorEvent, Events};
 
 use crate::log::emit;
 
@@ -99,7 +99,7 @@ impl Console {
                 E::Listening { .. } | E::WorkerJoined { .. } | E::WorkerLeft { .. },
                 Mode::Embedded,
             ) => {}
-            (e, _) => log_coordinator_event(&e),
+            (e, _) => e.log(),
         }
     }
 
@@ -159,143 +159,6 @@ pub(crate) fn eta_text(seconds: f64) -> String {
         0..60 => format!("{s}s"),
         60..3600 => format!("{}m{:02}s", s / 60, s % 60),
         _ => format!("{}h{:02}m", s / 3600, s % 3600 / 60),
-    }
-}
-
-/// One coordinator event as a log line, with its fields.
-pub fn log_coordinator_event(e: &CoordinatorEvent) {
-    let warn = e.severity() == Severity::Warning;
-    let kind = e.kind();
-    match e {
-        CoordinatorEvent::Listening { address, job_id } => {
-            emit!(warn, kind, { address = %address, job_id = %job_id, }, "{e}")
-        }
-        CoordinatorEvent::Resumed {
-            state_dir,
-            batches,
-            records,
-        } => emit!(warn, kind, {
-            state_dir = %state_dir.display(),
-            batches = *batches as u64,
-            records = *records as u64,
-        }, "{e}"),
-        CoordinatorEvent::JournalRepaired { state_dir, .. } => {
-            emit!(warn, kind, { state_dir = %state_dir.display(), }, "{e}")
-        }
-        CoordinatorEvent::WorkerJoined {
-            worker,
-            name,
-            address,
-            threads,
-        } => emit!(warn, kind, {
-            worker = %worker,
-            name = %name,
-            address = %address,
-            threads = *threads,
-        }, "{e}"),
-        CoordinatorEvent::WorkerLeft {
-            worker,
-            name,
-            reason,
-            requeued,
-        } => emit!(warn, kind, {
-            worker = %worker,
-            name = %name,
-            reason = %reason,
-            requeued = *requeued as u64,
-        }, "{e}"),
-        CoordinatorEvent::WorkerLost {
-            worker,
-            name,
-            address,
-            silent_secs,
-            leases_expired,
-            requeued,
-        } => emit!(warn, kind, {
-            worker = %worker,
-            name = %name,
-            address = %address,
-            silent_secs = *silent_secs,
-            leases_expired = *leases_expired as u64,
-            requeued = *requeued as u64,
-        }, "{e}"),
-        CoordinatorEvent::BatchRequeued { batch, worker } => emit!(warn, kind, {
-            tile = batch.tile,
-            pass = batch.pass,
-            worker = %worker,
-        }, "{e}"),
-        CoordinatorEvent::RequestRejected { address, reason }
-        | CoordinatorEvent::ConnectionDropped { address, reason }
-        | CoordinatorEvent::WorkerRefused { address, reason } => {
-            emit!(warn, kind, { address = %address, reason = %reason, }, "{e}")
-        }
-        CoordinatorEvent::ServiceListening {
-            address,
-            state_dir,
-            jobs,
-        } => emit!(warn, kind, {
-            address = %address,
-            state_dir = %state_dir.display(),
-            jobs = *jobs as u64,
-        }, "{e}"),
-        CoordinatorEvent::DashboardListening { url, address } => {
-            emit!(warn, kind, { url = %url, address = %address, }, "{e}")
-        }
-        CoordinatorEvent::JobQueued {
-            job_id,
-            name,
-            priority,
-        } => emit!(warn, kind, {
-            job_id = %job_id,
-            name = %name,
-            priority = *priority as i64,
-        }, "{e}"),
-        CoordinatorEvent::JobChanged {
-            job_id,
-            name,
-            change,
-        } => emit!(warn, kind, { job_id = %job_id, name = %name, change = %change, }, "{e}"),
-        CoordinatorEvent::JobDone {
-            job_id,
-            name,
-            samples,
-            seconds,
-            image,
-        } => emit!(warn, kind, {
-            job_id = %job_id,
-            name = %name,
-            samples = *samples,
-            seconds = *seconds,
-            image = %image.display(),
-        }, "{e}"),
-        CoordinatorEvent::JobProgress {
-            job_id,
-            name,
-            samples_done,
-            total,
-            samples_per_second,
-            eta_seconds,
-            workers,
-        } => emit!(warn, kind, {
-            job_id = %job_id,
-            name = %name,
-            samples_done = *samples_done,
-            total = *total,
-            samples_per_second = *samples_per_second,
-            eta_seconds = eta_seconds.unwrap_or(-1.0),
-            workers = *workers as u64,
-        }, "{e}"),
-        CoordinatorEvent::Progress {
-            samples_done,
-            total,
-            resumed,
-            workers,
-        } => emit!(warn, kind, {
-            samples_done = *samples_done,
-            total = *total,
-            resumed = *resumed,
-            workers = *workers as u64,
-        }, "{e}"),
     }
 }
 

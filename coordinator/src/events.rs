@@ -1,13 +1,19 @@
 //! What happens in a coordinator, as data. The job state and the service publish typed
 //! [`Event`]s; the command line turns them into log lines (human or JSON) and its progress
 //! bar, and tests read their fields. Nothing downstream parses a sentence meant for a person.
+//!
+//! Each event is defined once, in the table below: its fields, its machine name, its severity
+//! and its sentence. [`Event::log`] emits it through `tracing` with every field (the binary's
+//! subscriber decides how lines look); how each field is logged is named beside its type:
+//! `text` (its `Display`), `path`, `count` (an unsigned integer), `int`, `real` and `eta`
+//! (seconds, or -1 when unknown).
 
 use std::fmt;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use tessera_job::BatchId;
+use tessera_job::identity::short_id;
 
 /// Where a coordinator's events go.
 pub type Events = Arc<dyn Fn(Event) + Send + Sync>;
@@ -27,279 +33,218 @@ pub enum Severity {
     Warning,
 }
 
-#[derive(Clone, Debug, PartialEq)]
-pub enum Event {
-    /// The service accepts workers at `address`.
-    Listening { address: SocketAddr, job_id: String },
+/// A field as it is logged (see the module's documentation).
+macro_rules! log_value {
+    (text, $x:ident) => {
+        tracing::field::display($x)
+    };
+    (path, $x:ident) => {
+        tracing::field::display($x.display())
+    };
+    (count, $x:ident) => {
+        *$x as u64
+    };
+    (int, $x:ident) => {
+        *$x as i64
+    };
+    (real, $x:ident) => {
+        *$x
+    };
+    (eta, $x:ident) => {
+        $x.unwrap_or(-1.0)
+    };
+}
+
+/// A `tracing` event at an event's severity.
+macro_rules! log_at {
+    (Info, $($t:tt)*) => {
+        tracing::info!($($t)*)
+    };
+    (Warning, $($t:tt)*) => {
+        tracing::warn!($($t)*)
+    };
+}
+
+/// The table of events: each variant with its fields (and how each is logged), its machine
+/// name, its severity and its sentence (written to `$f`).
+macro_rules! events {
+    ($(
+        $(#[$doc:meta])*
+        $variant:ident { $( $(#[$field_doc:meta])* $field:ident : $ty:ty => $log:ident ),* $(,)? }
+            => $name:literal, $severity:ident, |$f:ident| $sentence:expr;
+    )*) => {
+        #[derive(Clone, Debug, PartialEq)]
+        pub enum Event {
+            $( $(#[$doc])* $variant { $( $(#[$field_doc])* $field: $ty ),* }, )*
+        }
+
+        impl Event {
+            /// The event's name in machine-readable logs: `worker.joined`, `progress`, ….
+            pub fn kind(&self) -> &'static str {
+                match self {
+                    $( Event::$variant { .. } => $name, )*
+                }
+            }
+
+            pub fn severity(&self) -> Severity {
+                match self {
+                    $( Event::$variant { .. } => Severity::$severity, )*
+                }
+            }
+
+            /// Emit the event through `tracing`: `event = kind`, every field, and the sentence.
+            pub fn log(&self) {
+                match self {
+                    $( Event::$variant { $($field),* } => {
+                        log_at!($severity, event = $name, $( $field = log_value!($log, $field), )* "{}", self)
+                    } )*
+                }
+            }
+        }
+
+        /// The event in words, for a person.
+        impl fmt::Display for Event {
+            fn fmt(&self, formatter: &mut fmt::Formatter<'_>) -> fmt::Result {
+                match self {
+                    $( #[allow(unused_variables)] Event::$variant { $($field),* } => {
+                        let $f = &mut *formatter;
+                        $sentence
+                    } )*
+                }
+            }
+        }
+    };
+}
+
+events! {
+    /// The service accepts workers at `address` (a one-job run).
+    Listening { address: SocketAddr => text, job_id: String => text }
+        => "listening", Info,
+        |f| write!(f, "coordinator listening on {address} (job {job_id})");
     /// The journal held work from an earlier run.
-    Resumed {
-        state_dir: PathBuf,
-        batches: usize,
-        records: usize,
-    },
+    Resumed { state_dir: PathBuf => path, batches: usize => count, records: usize => count }
+        => "resumed", Info,
+        |f| write!(
+            f,
+            "resuming from {}: {batches} batches already merged ({records} records)",
+            state_dir.display()
+        );
     /// The journal's torn final record was discarded (its batches will be rendered again).
-    JournalRepaired { state_dir: PathBuf, message: String },
-    WorkerJoined {
-        worker: String,
-        name: String,
-        address: String,
-        threads: u32,
-    },
+    JournalRepaired { state_dir: PathBuf => path, message: String => text }
+        => "journal.repaired", Warning,
+        |f| write!(f, "journal {}: {message}", state_dir.display());
+    WorkerJoined { worker: String => text, name: String => text, address: String => text, threads: u32 => count }
+        => "worker.joined", Info,
+        |f| write!(f, "worker {name} ({worker}, {address}, {threads} threads) joined");
     WorkerLeft {
-        worker: String,
-        name: String,
-        reason: String,
+        worker: String => text,
+        name: String => text,
+        reason: String => text,
         /// Batches it held that went back to the queue.
-        requeued: usize,
-    },
+        requeued: usize => count,
+    } => "worker.left", Info,
+        |f| {
+            let reason = if reason.is_empty() { "no reason given" } else { reason };
+            write!(f, "worker {name} ({worker}) left ({reason})")?;
+            if *requeued > 0 {
+                write!(f, "; {requeued} batches back in the queue")?;
+            }
+            Ok(())
+        };
     /// A worker was silent for too long: its leases expired.
     WorkerLost {
-        worker: String,
-        name: String,
-        address: String,
-        silent_secs: f64,
-        leases_expired: usize,
-        requeued: usize,
-    },
-    /// A batch went back to the front of the queue after `worker` sent bad sums for it.
-    BatchRequeued { batch: BatchId, worker: String },
+        worker: String => text,
+        name: String => text,
+        address: String => text,
+        silent_secs: f64 => real,
+        leases_expired: usize => count,
+        requeued: usize => count,
+    } => "worker.lost", Warning,
+        |f| write!(
+            f,
+            "worker {name} ({worker}, {address}) lost: silent for {silent_secs:.1} s; {leases_expired} leases expired, {requeued} batches back in the queue"
+        );
+    /// A batch (tile, pass) went back to the front of the queue after `worker` sent bad sums
+    /// for it.
+    BatchRequeued { tile: u32 => count, pass: u32 => count, worker: String => text }
+        => "batch.requeued", Warning,
+        |f| write!(f, "batch (tile {tile}, pass {pass}) is back in the queue after {worker}'s bad result");
     /// A request was refused (bad token, bad batch, unknown bundle); nothing was merged.
-    RequestRejected { address: String, reason: String },
+    RequestRejected { address: String => text, reason: String => text }
+        => "request.rejected", Warning,
+        |f| write!(f, "rejected a request from {address}: {reason}");
     /// A connection was dropped before any call (the wrong protocol, an untrusted certificate).
-    ConnectionDropped { address: String, reason: String },
+    ConnectionDropped { address: String => text, reason: String => text }
+        => "connection.dropped", Warning,
+        |f| write!(f, "dropped a connection from {address}: {reason}");
     /// A worker was refused at its first call (another protocol or estimator version).
-    WorkerRefused { address: String, reason: String },
+    WorkerRefused { address: String => text, reason: String => text }
+        => "worker.refused", Warning,
+        |f| write!(f, "refused a worker at {address}: {reason}");
     /// A long-lived coordinator accepts workers and submissions at `address`, with `jobs`
     /// jobs in its queue already.
-    ServiceListening {
-        address: SocketAddr,
-        state_dir: PathBuf,
-        jobs: usize,
-    },
+    ServiceListening { address: SocketAddr => text, state_dir: PathBuf => path, jobs: usize => count }
+        => "service.listening", Info,
+        |f| write!(
+            f,
+            "coordinator listening on {address}: a queue of jobs kept in {} ({jobs} jobs in it); submit with tessera submit SCENE --coordinator URL",
+            state_dir.display()
+        );
     /// The dashboard serves at `url`.
-    DashboardListening { url: String, address: SocketAddr },
+    DashboardListening { url: String => text, address: SocketAddr => text }
+        => "dashboard.listening", Info,
+        |f| write!(f, "dashboard at {url}");
     /// A job joined the queue.
-    JobQueued {
-        job_id: String,
-        name: String,
-        priority: i32,
-    },
+    JobQueued { job_id: String => text, name: String => text, priority: i32 => int }
+        => "job.queued", Info,
+        |f| write!(f, "job {} ({name}) queued at priority {priority}", short_id(job_id));
     /// An operator paused, resumed, cancelled or reprioritised a job (`change`: what it is now).
-    JobChanged {
-        job_id: String,
-        name: String,
-        change: String,
-    },
+    JobChanged { job_id: String => text, name: String => text, change: String => text }
+        => "job.changed", Info,
+        |f| write!(f, "job {} ({name}) is {change}", short_id(job_id));
     /// A queued job is complete: its image is final.
     JobDone {
-        job_id: String,
-        name: String,
-        samples: u64,
+        job_id: String => text,
+        name: String => text,
+        samples: u64 => count,
         /// Since the service started.
-        seconds: f64,
-        image: PathBuf,
-    },
-    /// A long-lived coordinator's running job, every few seconds: samples merged, of `total`,
-    /// at `samples_per_second` over the last seconds (this run's samples only).
+        seconds: f64 => real,
+        image: PathBuf => path,
+    } => "job.done", Info,
+        |f| write!(f, "job {} ({name}) done: {samples} samples in {}", short_id(job_id), image.display());
+    /// A running job, every few seconds: samples merged, of `total`, at `samples_per_second`
+    /// over the last seconds (this run's samples only).
     JobProgress {
-        job_id: String,
-        name: String,
-        samples_done: u64,
-        total: u64,
-        samples_per_second: f64,
+        job_id: String => text,
+        name: String => text,
+        samples_done: u64 => count,
+        total: u64 => count,
+        samples_per_second: f64 => real,
         /// `None` while unknown.
-        eta_seconds: Option<f64>,
-        workers: u32,
-    },
-    /// Samples merged so far, of `total`; `resumed` of them came from the journal at start.
-    Progress {
-        samples_done: u64,
-        total: u64,
-        resumed: u64,
-        workers: usize,
-    },
-}
-
-impl Event {
-    /// The event's name in machine-readable logs: `worker.joined`, `progress`, ….
-    pub fn kind(&self) -> &'static str {
-        match self {
-            Event::Listening { .. } => "listening",
-            Event::Resumed { .. } => "resumed",
-            Event::JournalRepaired { .. } => "journal.repaired",
-            Event::WorkerJoined { .. } => "worker.joined",
-            Event::WorkerLeft { .. } => "worker.left",
-            Event::WorkerLost { .. } => "worker.lost",
-            Event::BatchRequeued { .. } => "batch.requeued",
-            Event::RequestRejected { .. } => "request.rejected",
-            Event::ConnectionDropped { .. } => "connection.dropped",
-            Event::WorkerRefused { .. } => "worker.refused",
-            Event::ServiceListening { .. } => "service.listening",
-            Event::DashboardListening { .. } => "dashboard.listening",
-            Event::JobQueued { .. } => "job.queued",
-            Event::JobChanged { .. } => "job.changed",
-            Event::JobDone { .. } => "job.done",
-            Event::JobProgress { .. } => "job.progress",
-            Event::Progress { .. } => "progress",
-        }
-    }
-
-    pub fn severity(&self) -> Severity {
-        match self {
-            Event::JournalRepaired { .. }
-            | Event::WorkerLost { .. }
-            | Event::BatchRequeued { .. }
-            | Event::RequestRejected { .. }
-            | Event::ConnectionDropped { .. }
-            | Event::WorkerRefused { .. } => Severity::Warning,
-            _ => Severity::Info,
-        }
-    }
-}
-
-/// The event in words, for a person.
-impl fmt::Display for Event {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Event::Listening { address, job_id } => {
-                write!(f, "coordinator listening on {address} (job {job_id})")
-            }
-            Event::Resumed {
-                state_dir,
-                batches,
-                records,
-            } => write!(
+        eta_seconds: Option<f64> => eta,
+        workers: u32 => count,
+    } => "job.progress", Info,
+        |f| {
+            write!(
                 f,
-                "resuming from {}: {batches} batches already merged ({records} records)",
-                state_dir.display()
-            ),
-            Event::JournalRepaired { state_dir, message } => {
-                write!(f, "journal {}: {message}", state_dir.display())
-            }
-            Event::WorkerJoined {
-                worker,
-                name,
-                address,
-                threads,
-            } => write!(
-                f,
-                "worker {name} ({worker}, {address}, {threads} threads) joined"
-            ),
-            Event::WorkerLeft {
-                worker,
-                name,
-                reason,
-                requeued,
-            } => {
-                let reason = if reason.is_empty() {
-                    "no reason given"
-                } else {
-                    reason
-                };
-                write!(f, "worker {name} ({worker}) left ({reason})")?;
-                if *requeued > 0 {
-                    write!(f, "; {requeued} batches back in the queue")?;
-                }
-                Ok(())
-            }
-            Event::WorkerLost {
-                worker,
-                name,
-                address,
-                silent_secs,
-                leases_expired,
-                requeued,
-            } => write!(
-                f,
-                "worker {name} ({worker}, {address}) lost: silent for {silent_secs:.1} s; {leases_expired} leases expired, {requeued} batches back in the queue"
-            ),
-            Event::BatchRequeued { batch, worker } => write!(
-                f,
-                "batch (tile {}, pass {}) is back in the queue after {worker}'s bad result",
-                batch.tile, batch.pass
-            ),
-            Event::RequestRejected { address, reason } => {
-                write!(f, "rejected a request from {address}: {reason}")
-            }
-            Event::ConnectionDropped { address, reason } => {
-                write!(f, "dropped a connection from {address}: {reason}")
-            }
-            Event::WorkerRefused { address, reason } => {
-                write!(f, "refused a worker at {address}: {reason}")
-            }
-            Event::ServiceListening {
-                address,
-                state_dir,
-                jobs,
-            } => write!(
-                f,
-                "coordinator listening on {address}: a queue of jobs kept in {} ({jobs} jobs in it); submit with tessera submit SCENE --coordinator URL",
-                state_dir.display()
-            ),
-            Event::DashboardListening { url, .. } => write!(f, "dashboard at {url}"),
-            Event::JobQueued {
-                job_id,
-                name,
-                priority,
-            } => write!(
-                f,
-                "job {} ({name}) queued at priority {priority}",
-                tessera_job::identity::short_id(job_id)
-            ),
-            Event::JobChanged {
-                job_id,
-                name,
-                change,
-            } => write!(
-                f,
-                "job {} ({name}) is {change}",
-                tessera_job::identity::short_id(job_id)
-            ),
-            Event::JobDone {
-                job_id,
-                name,
-                samples,
-                image,
-                ..
-            } => write!(
-                f,
-                "job {} ({name}) done: {samples} samples in {}",
-                tessera_job::identity::short_id(job_id),
-                image.display()
-            ),
-            Event::JobProgress {
-                job_id,
-                name,
-                samples_done,
-                total,
-                samples_per_second,
-                eta_seconds,
-                workers,
-            } => {
-                write!(
-                    f,
-                    "job {} ({name}): {:.1} % ({samples_done} of {total} samples), {:.2} Msamples/s, {workers} worker{}",
-                    tessera_job::identity::short_id(job_id),
-                    100.0 * *samples_done as f64 / (*total).max(1) as f64,
-                    samples_per_second / 1e6,
-                    if *workers == 1 { "" } else { "s" }
-                )?;
-                match eta_seconds {
-                    Some(s) => write!(f, ", {:.0} s to go", s),
-                    None => Ok(()),
-                }
-            }
-            Event::Progress {
-                samples_done,
-                total,
-                workers,
-                ..
-            } => write!(
-                f,
-                "{:.1} % ({samples_done} of {total} samples), {workers} worker{}",
+                "job {} ({name}): {:.1} % ({samples_done} of {total} samples), {:.2} Msamples/s, {workers} worker{}",
+                short_id(job_id),
                 100.0 * *samples_done as f64 / (*total).max(1) as f64,
+                samples_per_second / 1e6,
                 if *workers == 1 { "" } else { "s" }
-            ),
-        }
-    }
+            )?;
+            match eta_seconds {
+                Some(s) => write!(f, ", {s:.0} s to go"),
+                None => Ok(()),
+            }
+        };
+    /// Samples merged so far, of `total`; `resumed` of them came from the journal at start.
+    Progress { samples_done: u64 => count, total: u64 => count, resumed: u64 => count, workers: usize => count }
+        => "progress", Info,
+        |f| write!(
+            f,
+            "{:.1} % ({samples_done} of {total} samples), {workers} worker{}",
+            100.0 * *samples_done as f64 / (*total).max(1) as f64,
+            if *workers == 1 { "" } else { "s" }
+        );
 }

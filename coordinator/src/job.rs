@@ -557,7 +557,8 @@ impl JobState {
         }
         if self.release(worker, &HashSet::from([batch])) > 0 {
             self.events.push(Event::BatchRequeued {
-                batch,
+                tile: batch.tile,
+                pass: batch.pass,
                 worker: worker.to_string(),
             });
         }
@@ -685,7 +686,7 @@ mod tests {
         assert!(
             s.take_events()
                 .iter()
-                .any(|e| matches!(e, Event::BatchRequeued { batch, .. } if *batch == b1))
+                .any(|e| matches!(e, Event::BatchRequeued { tile, pass, .. } if BatchId { tile: *tile, pass: *pass } == b1))
         );
         assert_eq!(
             s.submit(&w, b1, &bytes, PathStats::default(), t),
