@@ -22,10 +22,13 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use axum::Router;
-use axum::extract::{Form, Path, Query, State};
+use axum::extract::{Form, Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
+use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
+use axum_extra::extract::CookieJar;
+use axum_extra::extract::cookie::{Cookie, SameSite};
 use tessera_proto::JobAction;
 use tessera_proto::auth::TokenCheck;
 use tokio::net::TcpListener;
@@ -57,27 +60,30 @@ impl Dashboard {
         {
             return true;
         }
-        cookie(headers).is_some_and(|t| self.tokens.allows_token(&t))
+        CookieJar::from_headers(headers)
+            .get(COOKIE)
+            .is_some_and(|c| self.tokens.allows_token(c.value()))
     }
 
-    fn set_cookie(&self, token: &str) -> String {
-        format!(
-            "{COOKIE}={token}; Path=/; HttpOnly; SameSite=Strict{}",
-            if self.secure { "; Secure" } else { "" }
+    /// The login's cookie, added to the response's jar.
+    fn log_in(&self, jar: CookieJar, token: &str) -> CookieJar {
+        jar.add(
+            Cookie::build((COOKIE, token.to_string()))
+                .path("/")
+                .http_only(true)
+                .same_site(SameSite::Strict)
+                .secure(self.secure),
         )
     }
 }
 
-/// The token in the request's cookie, if any.
-fn cookie(headers: &HeaderMap) -> Option<String> {
-    headers
-        .get_all(header::COOKIE)
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(';'))
-        .filter_map(|kv| kv.trim().split_once('='))
-        .find(|(k, _)| *k == COOKIE)
-        .map(|(_, v)| v.to_string())
+/// The one token check of the data and the controls: without the token, 401 and nothing else.
+async fn require_token(State(d): State<Dashboard>, request: Request, next: Next) -> Response {
+    if d.allowed(request.headers()) {
+        next.run(request).await
+    } else {
+        unauthorized()
+    }
 }
 
 fn unauthorized() -> Response {
@@ -104,7 +110,8 @@ fn page(
 ) -> Response {
     if let Some(t) = query.token {
         if d.tokens.allows_token(&t) {
-            return ([(header::SET_COOKIE, d.set_cookie(&t))], Redirect::to(path)).into_response();
+            let jar = d.log_in(CookieJar::new(), &t);
+            return (jar, Redirect::to(path)).into_response();
         }
         return Html(pages::login(path, true)).into_response();
     }
@@ -142,7 +149,7 @@ struct Login {
     next: Option<String>,
 }
 
-async fn login(State(d): State<Dashboard>, Form(form): Form<Login>) -> Response {
+async fn login(State(d): State<Dashboard>, jar: CookieJar, Form(form): Form<Login>) -> Response {
     // Only a path of this site: never an open redirect.
     let next = form
         .next
@@ -151,11 +158,7 @@ async fn login(State(d): State<Dashboard>, Form(form): Form<Login>) -> Response 
     if !d.tokens.allows_token(form.token.trim()) {
         return (StatusCode::UNAUTHORIZED, Html(pages::login(&next, true))).into_response();
     }
-    (
-        [(header::SET_COOKIE, d.set_cookie(form.token.trim()))],
-        Redirect::to(&next),
-    )
-        .into_response()
+    (d.log_in(jar, form.token.trim()), Redirect::to(&next)).into_response()
 }
 
 async fn healthz(State(d): State<Dashboard>) -> Response {
@@ -164,10 +167,7 @@ async fn healthz(State(d): State<Dashboard>) -> Response {
     format!("ok: {jobs} jobs\n").into_response()
 }
 
-async fn metrics_text(State(d): State<Dashboard>, headers: HeaderMap) -> Response {
-    if !d.allowed(&headers) {
-        return unauthorized();
-    }
+async fn metrics_text(State(d): State<Dashboard>) -> Response {
     match metrics::encode_farm(&d.queue) {
         Ok(text) => (
             [(
@@ -181,28 +181,15 @@ async fn metrics_text(State(d): State<Dashboard>, headers: HeaderMap) -> Respons
     }
 }
 
-async fn status(State(d): State<Dashboard>, headers: HeaderMap) -> Response {
-    if !d.allowed(&headers) {
-        return unauthorized();
-    }
+async fn status(State(d): State<Dashboard>) -> Response {
     axum::Json(views::status_json(&d.queue)).into_response()
 }
 
-async fn status_stream(State(d): State<Dashboard>, headers: HeaderMap) -> Response {
-    if !d.allowed(&headers) {
-        return unauthorized();
-    }
+async fn status_stream(State(d): State<Dashboard>) -> Response {
     views::status_stream(d.queue.clone()).into_response()
 }
 
-async fn job_stream(
-    State(d): State<Dashboard>,
-    Path(id): Path<String>,
-    headers: HeaderMap,
-) -> Response {
-    if !d.allowed(&headers) {
-        return unauthorized();
-    }
+async fn job_stream(State(d): State<Dashboard>, Path(id): Path<String>) -> Response {
     let found = {
         let farm = d.queue.farm.lock().expect("farm lock");
         farm.find(&id).map(|i| farm.job(i).record.id.clone())
@@ -213,15 +200,18 @@ async fn job_stream(
     }
 }
 
+/// A control's form: `priority=N` for the priority control.
+#[derive(serde::Deserialize)]
+struct ControlForm {
+    priority: Option<String>,
+}
+
 async fn control(
     State(d): State<Dashboard>,
     Path((id, action)): Path<(String, String)>,
     headers: HeaderMap,
-    body: String,
+    form: Result<Form<ControlForm>, axum::extract::rejection::FormRejection>,
 ) -> Response {
-    if !d.allowed(&headers) {
-        return unauthorized();
-    }
     if !headers.contains_key("x-tessera") {
         return (
             StatusCode::FORBIDDEN,
@@ -236,10 +226,9 @@ async fn control(
         "priority" => JobAction::Priority,
         _ => return (StatusCode::NOT_FOUND, "no such control\n").into_response(),
     };
-    // The form's `priority=N` (for the priority control).
-    let p = body
-        .split('&')
-        .find_map(|kv| kv.strip_prefix("priority="))
+    let p = form
+        .ok()
+        .and_then(|Form(f)| f.priority)
         .and_then(|v| v.trim().parse::<i32>().ok());
     if action == JobAction::Priority && p.is_none() {
         return (StatusCode::BAD_REQUEST, "priority=N is missing\n").into_response();
@@ -255,16 +244,24 @@ async fn control(
 }
 
 fn router(d: Dashboard) -> Router {
-    Router::new()
-        .route("/", get(index))
-        .route("/jobs/{id}", get(job_page))
-        .route("/login", post(login))
-        .route("/healthz", get(healthz))
+    // The data and the controls, all behind the one token check.
+    let guarded = Router::new()
         .route("/metrics", get(metrics_text))
         .route("/api/status", get(status))
         .route("/api/events", get(status_stream))
         .route("/api/jobs/{id}/stream", get(job_stream))
         .route("/api/jobs/{id}/{action}", post(control))
+        .route_layer(axum::middleware::from_fn_with_state(
+            d.clone(),
+            require_token,
+        ));
+    // Pages show the login form without the token; the probe needs none.
+    Router::new()
+        .route("/", get(index))
+        .route("/jobs/{id}", get(job_page))
+        .route("/login", post(login))
+        .route("/healthz", get(healthz))
+        .merge(guarded)
         .with_state(d)
 }
 
