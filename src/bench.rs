@@ -61,23 +61,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     if args.settings.spp.is_none() {
         base.spp = 1024;
     }
-    let reference = match &args.reference {
-        Some(p) => {
-            let r = exr::read_rgb(p)?;
-            if (r.width, r.height) != (scene.width as usize, scene.height as usize) {
-                bail!(
-                    "{}: the reference is {}x{}, the scene {}x{}",
-                    p.display(),
-                    r.width,
-                    r.height,
-                    scene.width,
-                    scene.height
-                );
-            }
-            Some(r)
-        }
-        None => None,
-    };
+    let reference = reference(&args, &scene)?;
     let mask = directly_visible_emitter_mask(&scene);
     println!(
         "scene {}: {}x{}, {} triangles, {} emitters, {} threads, {} light sampler, {} spp, max_depth {}",
@@ -125,54 +109,126 @@ pub fn run(args: BenchArgs) -> Result<()> {
     };
     for sampler in samplers {
         let settings = tessera_job::RenderSettings { sampler, ..base };
-        let (film, stats, secs) = render_with_progress(&scene, &settings, &pool, true);
-        let paths = stats.paths.max(1) as f64;
-        let mut line = format!(
-            "{:<12} {:>8.2} {:>11.3} {:>9.2} {:>9.3}",
-            sampler.name(),
-            secs,
-            stats.paths as f64 / secs / 1e6,
-            stats.rays as f64 / secs / 1e6,
-            stats.segments as f64 / paths,
+        println!(
+            "{}",
+            sampler_line(&scene, &settings, &pool, reference.as_ref(), &mask)
         );
-        if let Some(r) = &reference {
-            let means = film.means();
-            let all = compare(&means, &r.rgb, None);
-            let nolight = compare(&means, &r.rgb, Some(&mask));
-            line += &format!(
-                " {:>10.5} {:>10.0} {:>12.5} {:>12.0}",
-                all.rmse(),
-                all.efficiency(secs),
-                nolight.rmse(),
-                nolight.efficiency(secs)
-            );
-        }
-        println!("{line}");
-        if stats.non_finite > 0 {
-            println!("  warning: {} non-finite samples", stats.non_finite);
-        }
     }
     if args.bvh_presets {
-        println!("{:<8} {:>10} {:>9}", "bvh", "build_ms", "Mrays/s");
-        let settings = tessera_job::RenderSettings { spp: 16, ..base };
-        for (name, preset) in [
-            ("sah", BvhPreset::Sah),
-            ("ploc", BvhPreset::Ploc),
-            ("splits", BvhPreset::Splits),
-        ] {
-            let start = Instant::now();
-            scene.rebuild_bvh(preset);
-            let build = start.elapsed().as_secs_f64() * 1e3;
-            let (_, stats, secs) = render_with_progress(&scene, &settings, &pool, false);
-            println!(
-                "{:<8} {:>10.1} {:>9.2}",
-                name,
-                build,
-                stats.rays as f64 / secs / 1e6
-            );
-        }
+        bvh_presets(&mut scene, base, &pool);
     }
     Ok(())
+}
+
+/// The reference image `--reference` names, checked against the scene's size.
+fn reference(args: &BenchArgs, scene: &tessera_render::Scene) -> Result<Option<exr::RgbImage>> {
+    Ok(match &args.reference {
+        Some(p) => {
+            let r = exr::read_rgb(p)?;
+            if (r.width, r.height) != (scene.width as usize, scene.height as usize) {
+                bail!(
+                    "{}: the reference is {}x{}, the scene {}x{}",
+                    p.display(),
+                    r.width,
+                    r.height,
+                    scene.width,
+                    scene.height
+                );
+            }
+            Some(r)
+        }
+        None => None,
+    })
+}
+
+/// One sampler's render: its speed, and its error against the reference if there is one.
+fn sampler_line(
+    scene: &tessera_render::Scene,
+    settings: &tessera_job::RenderSettings,
+    pool: &rayon::ThreadPool,
+    reference: Option<&exr::RgbImage>,
+    mask: &[bool],
+) -> String {
+    let sampler = settings.sampler;
+    let (film, stats, secs) = render_with_progress(scene, settings, pool, true);
+    let paths = stats.paths.max(1) as f64;
+    let mut line = format!(
+        "{:<12} {:>8.2} {:>11.3} {:>9.2} {:>9.3}",
+        sampler.name(),
+        secs,
+        stats.paths as f64 / secs / 1e6,
+        stats.rays as f64 / secs / 1e6,
+        stats.segments as f64 / paths,
+    );
+    if let Some(r) = reference {
+        let means = film.means();
+        let all = compare(&means, &r.rgb, None);
+        let nolight = compare(&means, &r.rgb, Some(mask));
+        line += &format!(
+            " {:>10.5} {:>10.0} {:>12.5} {:>12.0}",
+            all.rmse(),
+            all.efficiency(secs),
+            nolight.rmse(),
+            nolight.efficiency(secs)
+        );
+    }
+    if stats.non_finite > 0 {
+        line += &format!("\n  warning: {} non-finite samples", stats.non_finite);
+    }
+    line
+}
+
+/// Each BVH build preset: its build time and the rays a second it traces.
+fn bvh_presets(
+    scene: &mut tessera_render::Scene,
+    base: tessera_job::RenderSettings,
+    pool: &rayon::ThreadPool,
+) {
+    println!("{:<8} {:>10} {:>9}", "bvh", "build_ms", "Mrays/s");
+    let settings = tessera_job::RenderSettings { spp: 16, ..base };
+    for (name, preset) in [
+        ("sah", BvhPreset::Sah),
+        ("ploc", BvhPreset::Ploc),
+        ("splits", BvhPreset::Splits),
+    ] {
+        let start = Instant::now();
+        scene.rebuild_bvh(preset);
+        let build = start.elapsed().as_secs_f64() * 1e3;
+        let (_, stats, secs) = render_with_progress(scene, &settings, pool, false);
+        println!(
+            "{:<8} {:>10.1} {:>9.2}",
+            name,
+            build,
+            stats.rays as f64 / secs / 1e6
+        );
+    }
+}
+
+/// Two summaries of the farm's overhead that a slow spell of the machine cannot bias much:
+/// the median of the bracketed changes, and the best run of each way against the best of as
+/// many plain runs (noise only ever adds time).
+fn print_overhead(ways: &[&str], changes: &mut [Vec<f64>], best: [f64; 3], best_plain: [f64; 3]) {
+    println!(
+        "{:<36} {:>8} {:>14} {:>9}   bracketed changes, sorted",
+        "change against the plain renderer", "median", "mean ± s.e.", "best/best"
+    );
+    for (((way, c), b), p) in ways
+        .iter()
+        .zip(changes.iter_mut())
+        .zip(best)
+        .zip(best_plain)
+    {
+        c.sort_by(f64::total_cmp);
+        let list: Vec<String> = c.iter().map(|v| format!("{v:+.1}")).collect();
+        let (mean, se) = mean_and_standard_error(c);
+        println!(
+            "  {way:<34} {:>+7.1}% {:>+7.1} ± {se:.1}% {:>+8.1}%   {} %",
+            median(c),
+            mean,
+            (p / b - 1.0) * 100.0,
+            list.join(", ")
+        );
+    }
 }
 
 /// The process's peak resident memory so far (`VmHWM`), in bytes; 0 where /proc does not say.
@@ -304,25 +360,7 @@ fn farm_overhead(args: &BenchArgs) -> Result<()> {
     let farm = std::fs::read(dir.join("farm.exr"))?;
     let identical = farm == std::fs::read(dir.join("embedded.exr"))?
         && farm == std::fs::read(dir.join("unjournaled.exr"))?;
-    // Two summaries that a slow spell of the machine cannot bias much: the median of the
-    // bracketed changes, and the best run of each way against the best of as many plain runs
-    // (noise only ever adds time).
-    println!(
-        "{:<36} {:>8} {:>14} {:>9}   bracketed changes, sorted",
-        "change against the plain renderer", "median", "mean ± s.e.", "best/best"
-    );
-    for (((way, c), b), p) in WAYS.iter().zip(&mut changes).zip(best).zip(best_plain) {
-        c.sort_by(f64::total_cmp);
-        let list: Vec<String> = c.iter().map(|v| format!("{v:+.1}")).collect();
-        let (mean, se) = mean_and_standard_error(c);
-        println!(
-            "  {way:<34} {:>+7.1}% {:>+7.1} ± {se:.1}% {:>+8.1}%   {} %",
-            median(c),
-            mean,
-            (p / b - 1.0) * 100.0,
-            list.join(", ")
-        );
-    }
+    print_overhead(&WAYS, &mut changes, best, best_plain);
     println!("farm and embedded EXRs (with and without journal) byte-identical: {identical}");
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())

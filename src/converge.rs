@@ -13,7 +13,8 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use tessera_job::exr::{self, RgbImage};
-use tessera_job::{LightSamplerKind, RenderSettings, SamplerKind};
+use tessera_job::{Bundle, LightSamplerKind, RenderSettings, SamplerKind};
+use tessera_render::Scene;
 use tessera_render::render::directly_visible_emitter_mask;
 
 use crate::args::SettingsArgs;
@@ -206,34 +207,7 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
         ..scene.settings
     };
     let scratch = args.output.join(".render.exr");
-    let (reference, reference_note) = match (&args.reference, args.reference_spp) {
-        (Some(p), _) => (exr::read_rgb(p)?, format!("reference {}", p.display())),
-        (None, Some(spp)) => {
-            tracing::info!(
-                event = "reference",
-                spp,
-                "rendering our own reference at {spp} spp (power/sobol/rr)"
-            );
-            let s = RenderSettings {
-                spp,
-                seed: base.seed ^ 0x5eed,
-                light_sampler: LightSamplerKind::Power,
-                sampler: SamplerKind::Sobol,
-                max_depth: None,
-                mis: true,
-            };
-            let path = args.output.join("reference.exr");
-            render_once(&args, &bundle, &scene, s, &path)?;
-            (
-                exr::read_rgb(&path)?,
-                format!(
-                    "reference: our own {spp}-spp render ({}): the errors show variance, not bias",
-                    path.display()
-                ),
-            )
-        }
-        (None, None) => bail!("give --reference REF.exr, or --reference-spp N to render our own"),
-    };
+    let (reference, reference_note) = reference(&args, &bundle, &scene, base)?;
     if (reference.width, reference.height) != (scene.width as usize, scene.height as usize) {
         bail!(
             "the reference is {}x{}, the scene {}x{}",
@@ -267,8 +241,78 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
         "RMSE_nl",
         "eff_nl"
     );
+    let rows = sweep(
+        &args,
+        &variants,
+        (&bundle, &scene),
+        base,
+        (&reference, &mask),
+        &scratch,
+    )?;
+    let _ = std::fs::remove_file(&scratch);
+    let csv = args.output.join("converge.csv");
+    let text = csv_text(&rows);
+    exr::write_atomically(&csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
+    let png = args.output.join("converge.png");
+    crate::plot::rmse_against_seconds(
+        &png,
+        &format!("{}: RMSE against render time", scene.name),
+        &series(&rows),
+    )?;
+    println!("wrote {} and {}", csv.display(), png.display());
+    Ok(())
+}
+
+/// The reference image and a note on what it is: the file given, or our own render at
+/// `--reference-spp`.
+fn reference(
+    args: &ConvergeArgs,
+    bundle: &Bundle,
+    scene: &Arc<Scene>,
+    base: RenderSettings,
+) -> Result<(exr::RgbImage, String)> {
+    Ok(match (&args.reference, args.reference_spp) {
+        (Some(p), _) => (exr::read_rgb(p)?, format!("reference {}", p.display())),
+        (None, Some(spp)) => {
+            tracing::info!(
+                event = "reference",
+                spp,
+                "rendering our own reference at {spp} spp (power/sobol/rr)"
+            );
+            let s = RenderSettings {
+                spp,
+                seed: base.seed ^ 0x5eed,
+                light_sampler: LightSamplerKind::Power,
+                sampler: SamplerKind::Sobol,
+                max_depth: None,
+                mis: true,
+            };
+            let path = args.output.join("reference.exr");
+            render_once(args, bundle, scene, s, &path)?;
+            (
+                exr::read_rgb(&path)?,
+                format!(
+                    "reference: our own {spp}-spp render ({}): the errors show variance, not bias",
+                    path.display()
+                ),
+            )
+        }
+        (None, None) => bail!("give --reference REF.exr, or --reference-spp N to render our own"),
+    })
+}
+
+/// Each variant at 1, 2, 4, … spp until its time budget is spent: a row each, printed as
+/// it comes.
+fn sweep(
+    args: &ConvergeArgs,
+    variants: &[Variant],
+    (bundle, scene): (&Bundle, &Arc<Scene>),
+    base: RenderSettings,
+    (reference, mask): (&exr::RgbImage, &[bool]),
+    scratch: &std::path::Path,
+) -> Result<Vec<Row>> {
     let mut rows: Vec<Row> = Vec::new();
-    for v in &variants {
+    for v in variants {
         let mut spent = 0.0;
         let mut spp = 1u32;
         let mut last = 0.0;
@@ -282,14 +326,14 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
                 max_depth: None,
                 ..base
             });
-            let (seconds, image) = render_once(&args, &bundle, &scene, settings, &scratch)?;
+            let (seconds, image) = render_once(args, bundle, scene, settings, scratch)?;
             let row = Row {
                 variant: v.name.clone(),
                 spp,
                 seconds,
                 msamples: scene.pixel_count() as f64 * spp as f64 / seconds / 1e6,
-                all: figures(&image, &reference, None, seconds),
-                nolight: figures(&image, &reference, Some(&mask), seconds),
+                all: figures(&image, reference, None, seconds),
+                nolight: figures(&image, reference, Some(mask), seconds),
             };
             println!(
                 "{:<24} {:>6} {:>8.3} {:>8.3} {:>9.5} {:>9.5} {:>10.2e} {:>9.1e} {:>10.0} {:>9.5} {:>10.0}",
@@ -311,12 +355,15 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
             spp *= 2;
         }
     }
-    let _ = std::fs::remove_file(&scratch);
-    let csv = args.output.join("converge.csv");
+    Ok(rows)
+}
+
+/// The rows as CSV.
+fn csv_text(rows: &[Row]) -> String {
     let mut text = String::from(
         "variant,spp,seconds,msamples_per_s,rmse,relmse,bias,bias_se,efficiency,rmse_nolight,relmse_nolight,bias_nolight,bias_se_nolight,efficiency_nolight\n",
     );
-    for r in &rows {
+    for r in rows {
         let _ = writeln!(
             text,
             "{},{},{:.6},{:.6},{:.8},{:.8},{:.8e},{:.8e},{:.3},{:.8},{:.8},{:.8e},{:.8e},{:.3}",
@@ -336,15 +383,7 @@ pub fn run(args: ConvergeArgs) -> Result<()> {
             r.nolight.efficiency
         );
     }
-    exr::write_atomically(&csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
-    let png = args.output.join("converge.png");
-    crate::plot::rmse_against_seconds(
-        &png,
-        &format!("{}: RMSE against render time", scene.name),
-        &series(&rows),
-    )?;
-    println!("wrote {} and {}", csv.display(), png.display());
-    Ok(())
+    text
 }
 
 /// Per variant: (name, [(seconds, RMSE all pixels)], [(seconds, RMSE without emitters)]).

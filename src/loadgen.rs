@@ -148,40 +148,13 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
     let exe = std::env::current_exe()?;
     let out = std::env::temp_dir().join(format!("tessera-loadgen-{}.exr", std::process::id()));
     let state = std::env::temp_dir().join(format!("tessera-loadgen-{}.state", std::process::id()));
-    let tile = args.tile.to_string();
     let (mut coordinator, url, viewed) = match args.service {
         Some(jobs) => {
             let (c, url, viewed) = start_service(&exe, &state, &args, jobs.max(1))?;
             (c, url, Some(viewed))
         }
         None => {
-            let mut c = Command::new(&exe)
-                .args([
-                    "coordinator",
-                    "--listen",
-                    "127.0.0.1:0",
-                    "--spp",
-                    "100000",
-                    "--batch-spp",
-                    "1",
-                    "--tile",
-                    &tile,
-                    "--log-format",
-                    "json",
-                    "-o",
-                ])
-                .arg(&out)
-                .stdout(Stdio::null())
-                .stderr(Stdio::piped())
-                .spawn()?;
-            let mut events = crate::log::json_events(c.stderr.take().expect("piped"));
-            let url = events
-                .by_ref()
-                .find(|e| e["event"] == "listening")
-                .and_then(|e| e["address"].as_str().map(|a| format!("http://{a}")))
-                .ok_or_else(|| anyhow!("the coordinator did not start"))?;
-            // Keep draining the coordinator's log so it never blocks on a full pipe.
-            std::thread::spawn(move || for _ in events {});
+            let (c, url) = start_one_job(&exe, &out, args.tile)?;
             (c, url, None)
         }
     };
@@ -192,120 +165,201 @@ pub fn run(args: LoadgenArgs) -> Result<()> {
         .worker_threads(2)
         .enable_all()
         .build()?;
-    let merged = Arc::new(AtomicU64::new(0));
-    let leases = Arc::new(AtomicU64::new(0));
-    let stop = Arc::new(AtomicBool::new(false));
-    let (seconds, cpu) = rt.block_on(async {
-        let channels = 8.min(args.workers.max(1));
-        let mut clients = Vec::new();
-        for _ in 0..channels {
-            clients.push(CoordinatorClient::connect(url.clone()).await?);
-        }
-        let mut tasks = Vec::new();
-        for i in 0..args.workers {
-            let mut client = clients[(i % channels) as usize].clone();
-            let (merged, leases, stop) = (merged.clone(), leases.clone(), stop.clone());
-            let sums = sums.clone();
-            tasks.push(tokio::spawn(async move {
-                let id = client
-                    .join(JoinRequest {
-                        protocol_version: PROTOCOL_VERSION,
-                        worker_name: format!("load{i}"),
-                        threads: 1,
-                        estimator_version: tessera_job::ESTIMATOR_VERSION,
-                    })
-                    .await?
-                    .into_inner()
-                    .worker_id;
-                while !stop.load(Ordering::Relaxed) {
-                    // A throughput that buys a few batches a lease, like a small worker.
-                    let lease = client
-                        .lease(LeaseRequest {
-                            worker_id: id.clone(),
-                            samples_per_second: 100.0,
-                            batches_in_hand: 0,
-                        })
-                        .await?
-                        .into_inner();
-                    leases.fetch_add(1, Ordering::Relaxed);
-                    // Submit the lease's batches together in one call, as a real worker
-                    // sends the batches that finish close together.
-                    let batches: Vec<BatchSums> = lease
-                        .batches
-                        .iter()
-                        .map(|b| BatchSums {
-                            job_id: b.job_id.clone(),
-                            tile: b.tile,
-                            pass: b.pass,
-                            sums: sums.for_tile(b.width, b.height),
-                            stats: None,
-                        })
-                        .collect();
-                    if batches.is_empty() {
-                        continue;
-                    }
-                    let reply = client
-                        .submit(SubmitRequest {
-                            worker_id: id.clone(),
-                            batches,
-                        })
-                        .await?
-                        .into_inner();
-                    let n = reply.merged.iter().filter(|m| **m).count();
-                    merged.fetch_add(n as u64, Ordering::Relaxed);
-                }
-                Ok::<_, tonic::Status>(())
-            }));
-        }
-        tokio::time::sleep(Duration::from_millis(500)).await; // warm up
-        let (m0, c0, t0) = (
-            merged.load(Ordering::Relaxed),
-            cpu_seconds(pid)?,
-            Instant::now(),
-        );
-        let l0 = leases.load(Ordering::Relaxed);
-        tokio::time::sleep(Duration::from_secs_f64(args.seconds)).await;
-        let (m1, c1, secs) = (
-            merged.load(Ordering::Relaxed),
-            cpu_seconds(pid)?,
-            t0.elapsed().as_secs_f64(),
-        );
-        let l1 = leases.load(Ordering::Relaxed);
-        stop.store(true, Ordering::Relaxed);
-        for t in tasks {
-            let _ = t.await;
-        }
-        Ok::<_, anyhow::Error>(((m1 - m0, l1 - l0, secs), c1 - c0))
-    })?;
+    let measured = rt.block_on(measure(&args, url, sums.clone(), pid));
     let _ = coordinator.kill();
     let _ = coordinator.wait();
     let _ = std::fs::remove_file(&out);
     let _ = std::fs::remove_dir_all(tessera_coordinator::default_state_dir(&out));
     let _ = std::fs::remove_dir_all(&state);
-    let ((results, lease_calls, secs), cpu) = (seconds, cpu);
+    let measured = measured?;
+    report(&args, &sums, &measured, viewed.as_deref());
+    Ok(())
+}
+
+/// A one-job coordinator of a very long job, started; its URL.
+fn start_one_job(
+    exe: &std::path::Path,
+    out: &std::path::Path,
+    tile: u32,
+) -> Result<(std::process::Child, String)> {
+    let tile = tile.to_string();
+    let mut c = Command::new(exe)
+        .args([
+            "coordinator",
+            "--listen",
+            "127.0.0.1:0",
+            "--spp",
+            "100000",
+            "--batch-spp",
+            "1",
+            "--tile",
+            &tile,
+            "--log-format",
+            "json",
+            "-o",
+        ])
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    let mut events = crate::log::json_events(c.stderr.take().expect("piped"));
+    let url = events
+        .by_ref()
+        .find(|e| e["event"] == "listening")
+        .and_then(|e| e["address"].as_str().map(|a| format!("http://{a}")))
+        .ok_or_else(|| anyhow!("the coordinator did not start"))?;
+    // Keep draining the coordinator's log so it never blocks on a full pipe.
+    std::thread::spawn(move || for _ in events {});
+    Ok((c, url))
+}
+
+/// What one measuring window counted.
+struct Measured {
+    results: u64,
+    lease_calls: u64,
+    seconds: f64,
+    /// The coordinator's CPU seconds over the window.
+    cpu: f64,
+}
+
+/// The counters the simulated workers share.
+#[derive(Clone, Default)]
+struct Counters {
+    merged: Arc<AtomicU64>,
+    leases: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+}
+
+/// Run `args.workers` simulated workers against `url`, and count over `args.seconds` after a
+/// warm-up what the coordinator (process `pid`) merged and leased, and its CPU time.
+async fn measure(
+    args: &LoadgenArgs,
+    url: String,
+    sums: Arc<RenderedSums>,
+    pid: u32,
+) -> Result<Measured> {
+    let counters = Counters::default();
+    let channels = 8.min(args.workers.max(1));
+    let mut clients = Vec::new();
+    for _ in 0..channels {
+        clients.push(CoordinatorClient::connect(url.clone()).await?);
+    }
+    let tasks: Vec<_> = (0..args.workers)
+        .map(|i| {
+            let client = clients[(i % channels) as usize].clone();
+            tokio::spawn(simulated_worker(client, i, sums.clone(), counters.clone()))
+        })
+        .collect();
+    tokio::time::sleep(Duration::from_millis(500)).await; // warm up
+    let (m0, l0, c0, t0) = (
+        counters.merged.load(Ordering::Relaxed),
+        counters.leases.load(Ordering::Relaxed),
+        cpu_seconds(pid)?,
+        Instant::now(),
+    );
+    tokio::time::sleep(Duration::from_secs_f64(args.seconds)).await;
+    let (m1, l1, c1, seconds) = (
+        counters.merged.load(Ordering::Relaxed),
+        counters.leases.load(Ordering::Relaxed),
+        cpu_seconds(pid)?,
+        t0.elapsed().as_secs_f64(),
+    );
+    counters.stop.store(true, Ordering::Relaxed);
+    for t in tasks {
+        let _ = t.await;
+    }
+    Ok(Measured {
+        results: m1 - m0,
+        lease_calls: l1 - l0,
+        seconds,
+        cpu: c1 - c0,
+    })
+}
+
+/// One simulated worker: join, then lease and submit the rendered sums until stopped.
+async fn simulated_worker(
+    mut client: CoordinatorClient<tonic::transport::Channel>,
+    i: u32,
+    sums: Arc<RenderedSums>,
+    counters: Counters,
+) -> Result<(), tonic::Status> {
+    let id = client
+        .join(JoinRequest {
+            protocol_version: PROTOCOL_VERSION,
+            worker_name: format!("load{i}"),
+            threads: 1,
+            estimator_version: tessera_job::ESTIMATOR_VERSION,
+        })
+        .await?
+        .into_inner()
+        .worker_id;
+    while !counters.stop.load(Ordering::Relaxed) {
+        // A throughput that buys a few batches a lease, like a small worker.
+        let lease = client
+            .lease(LeaseRequest {
+                worker_id: id.clone(),
+                samples_per_second: 100.0,
+                batches_in_hand: 0,
+            })
+            .await?
+            .into_inner();
+        counters.leases.fetch_add(1, Ordering::Relaxed);
+        // Submit the lease's batches together in one call, as a real worker sends the
+        // batches that finish close together.
+        let batches: Vec<BatchSums> = lease
+            .batches
+            .iter()
+            .map(|b| BatchSums {
+                job_id: b.job_id.clone(),
+                tile: b.tile,
+                pass: b.pass,
+                sums: sums.for_tile(b.width, b.height),
+                stats: None,
+            })
+            .collect();
+        if batches.is_empty() {
+            continue;
+        }
+        let reply = client
+            .submit(SubmitRequest {
+                worker_id: id.clone(),
+                batches,
+            })
+            .await?
+            .into_inner();
+        let n = reply.merged.iter().filter(|m| **m).count();
+        counters.merged.fetch_add(n as u64, Ordering::Relaxed);
+    }
+    Ok(())
+}
+
+/// The figures, printed.
+fn report(args: &LoadgenArgs, sums: &RenderedSums, m: &Measured, viewed: Option<&AtomicU64>) {
     println!(
         "coordinator capacity: {} simulated workers, {}x{} tiles (about {} bytes a result), {:.1} s",
         args.workers,
         args.tile,
         args.tile,
         sums.full.len(),
-        secs
+        m.seconds
     );
-    if let (Some(jobs), Some(viewed)) = (args.service, &viewed) {
+    if let (Some(jobs), Some(viewed)) = (args.service, viewed) {
         println!(
             "long-lived service: {jobs} jobs queued, {} dashboard viewers (job list + a job page each) read {:.1} MB",
             args.viewers,
             viewed.load(Ordering::Relaxed) as f64 / 1e6
         );
     }
-    println!("merged results/s  {:>10.0}", results as f64 / secs);
-    println!("leases/s          {:>10.0}", lease_calls as f64 / secs);
+    println!("merged results/s  {:>10.0}", m.results as f64 / m.seconds);
+    println!(
+        "leases/s          {:>10.0}",
+        m.lease_calls as f64 / m.seconds
+    );
     println!(
         "coordinator CPU   {:>9.0} % of one core ({:.2} CPU-s)",
-        cpu / secs * 100.0,
-        cpu
+        m.cpu / m.seconds * 100.0,
+        m.cpu
     );
-    Ok(())
 }
 
 /// The encoded sums of one real 1-sample batch of the embedded default scene (the job's batch

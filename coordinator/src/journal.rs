@@ -302,6 +302,209 @@ fn cover(
     }
 }
 
+/// The next frame of a journal being read.
+enum Frame {
+    /// A whole record of `kind` (its payload read), `total` bytes with its frame and check.
+    Record { kind: u8, total: u64 },
+    /// The file ends in a record cut short (a crash mid-write): said how.
+    Torn(&'static str),
+}
+
+/// Read the frame at `offset` of a journal of `size` bytes into `payload`. A damaged frame
+/// anywhere but at the end is an error; at the end it is a torn write.
+fn read_frame(
+    reader: &mut impl Read,
+    shown: &str,
+    offset: u64,
+    size: u64,
+    payload: &mut Vec<u8>,
+) -> Result<Frame, JournalError> {
+    let corrupt = |message: String| JournalError::Corrupt {
+        path: shown.to_string(),
+        message,
+    };
+    let io = |source| JournalError::Io {
+        path: shown.to_string(),
+        source,
+    };
+    if size - offset < FRAME as u64 {
+        return Ok(Frame::Torn("incomplete frame"));
+    }
+    let mut head = [0u8; FRAME];
+    reader.read_exact(&mut head).map_err(io)?;
+    if offset == 0
+        && let Some((_, v)) = OLD_MAGICS.iter().find(|(m, _)| head[..4] == m[..])
+    {
+        return Err(corrupt(format!(
+            "written by an older tessera (journal format {v}; this build reads format 3); --fresh starts over"
+        )));
+    }
+    if &head[..4] != MAGIC {
+        return Err(corrupt(format!(
+            "byte {offset}: not a record (bad magic); the file is damaged; --fresh starts over"
+        )));
+    }
+    let kind = head[4];
+    let len = u64::from_le_bytes(head[5..13].try_into().expect("8 bytes"));
+    if head[13..17] != frame_check(kind, len) {
+        return Err(corrupt(format!(
+            "byte {offset}: damaged record header; the file is damaged; --fresh starts over"
+        )));
+    }
+    let total = (FRAME as u64)
+        .saturating_add(len)
+        .saturating_add(CHECK as u64);
+    if total > size - offset {
+        return Ok(Frame::Torn("incomplete record"));
+    }
+    payload.resize(len as usize, 0);
+    reader.read_exact(payload).map_err(io)?;
+    let mut check = [0u8; CHECK];
+    reader.read_exact(&mut check).map_err(io)?;
+    if check != checksum(kind, &[payload]) {
+        if offset + total == size {
+            return Ok(Frame::Torn("checksum mismatch"));
+        }
+        return Err(corrupt(format!(
+            "byte {offset}: record checksum mismatch in the middle of the journal; the file is damaged; --fresh starts over"
+        )));
+    }
+    Ok(Frame::Record { kind, total })
+}
+
+/// The first record: this job's header, or the journal is another job's.
+fn check_header(
+    shown: &str,
+    kind: u8,
+    payload: &[u8],
+    header: &JournalHeader,
+) -> Result<(), JournalError> {
+    let corrupt = |message: &str| JournalError::Corrupt {
+        path: shown.to_string(),
+        message: message.to_string(),
+    };
+    if kind != KIND_HEADER {
+        return Err(corrupt("no header: not a tessera journal"));
+    }
+    let theirs = JournalHeader::decode(payload).ok_or_else(|| corrupt("unreadable header"))?;
+    let differences = header.differences(&theirs);
+    if !differences.is_empty() {
+        return Err(JournalError::OtherJob {
+            path: shown.to_string(),
+            differences,
+        });
+    }
+    Ok(())
+}
+
+/// A journal's records replayed into the film and the coverage they describe.
+struct Replay {
+    shown: String,
+    /// The job's tiles, in the film's order.
+    tiles: Vec<tessera_job::Tile>,
+    empty: Film,
+    film: Film,
+    covered: HashMap<BatchId, u32>,
+    /// A batch record's sums, decoded (reused between records).
+    sums: Vec<PixelSum>,
+}
+
+impl Replay {
+    fn new(shown: String, empty: Film) -> Replay {
+        Replay {
+            shown,
+            tiles: empty.tiles(),
+            film: empty.clone(),
+            empty,
+            covered: HashMap::new(),
+            sums: Vec::new(),
+        }
+    }
+
+    fn corrupt(&self, message: String) -> JournalError {
+        JournalError::Corrupt {
+            path: self.shown.clone(),
+            message,
+        }
+    }
+
+    /// Apply the record of `kind` found at byte `at`.
+    fn apply(&mut self, kind: u8, payload: &[u8], at: u64) -> Result<(), JournalError> {
+        match kind {
+            KIND_BATCH => self.batch(payload, at),
+            KIND_COVERAGE => self.coverage(payload, at),
+            KIND_TILE => self.tile(payload, at),
+            _ => Err(self.corrupt(format!("byte {at}: unknown record kind {kind}"))),
+        }
+    }
+
+    /// A merged batch: its coverage and its sums, added to the film.
+    fn batch(&mut self, payload: &[u8], at: u64) -> Result<(), JournalError> {
+        if payload.len() < 16 {
+            return Err(self.corrupt(format!("byte {at}: short batch record")));
+        }
+        let c = coverage_at(payload, 0);
+        let new = cover(&mut self.covered, c, self.tiles.len())
+            .map_err(|m| self.corrupt(format!("byte {at}: {m}")))?;
+        if new {
+            let tile = self.tiles[c.batch.tile as usize];
+            tessera_job::sums::decode_sums_into(
+                &payload[16..],
+                tile.pixel_count(),
+                (c.end - c.begin) as u64,
+                &mut self.sums,
+            )
+            .map_err(|e| self.corrupt(format!("byte {at}: {e}")))?;
+            self.film.add_tile(&tile, &self.sums);
+        }
+        Ok(())
+    }
+
+    /// A snapshot's coverage: it replaces everything before it.
+    fn coverage(&mut self, payload: &[u8], at: u64) -> Result<(), JournalError> {
+        let n = payload
+            .get(..8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8")))
+            .ok_or_else(|| self.corrupt(format!("byte {at}: short coverage record")))?;
+        if (n as u128) * 16 + 8 != payload.len() as u128 {
+            return Err(self.corrupt(format!("byte {at}: coverage record of the wrong size")));
+        }
+        self.covered.clear();
+        self.film = self.empty.clone();
+        for i in 0..n as usize {
+            cover(
+                &mut self.covered,
+                coverage_at(payload, 8 + i * 16),
+                self.tiles.len(),
+            )
+            .map_err(|m| self.corrupt(format!("byte {at}: {m}")))?;
+        }
+        Ok(())
+    }
+
+    /// A snapshot's tile: its sums and counts, set whole.
+    fn tile(&mut self, payload: &[u8], at: u64) -> Result<(), JournalError> {
+        let index = payload
+            .get(..4)
+            .map(|_| u32_at(payload, 0) as usize)
+            .filter(|&i| i < self.tiles.len())
+            .ok_or_else(|| self.corrupt(format!("byte {at}: a tile outside the job")))?;
+        let pixels = self.tiles[index].pixel_count();
+        let sums_at = 4 + pixels * 8;
+        if payload.len() < sums_at {
+            return Err(self.corrupt(format!("byte {at}: tile record of the wrong size")));
+        }
+        let mut tile_sums = tessera_job::sums::decode_sums(&payload[sums_at..], pixels, 0)
+            .map_err(|e| self.corrupt(format!("byte {at}: {e}")))?;
+        for (i, p) in tile_sums.iter_mut().enumerate() {
+            let o = 4 + i * 8;
+            p.count = u64::from_le_bytes(payload[o..o + 8].try_into().expect("8"));
+        }
+        self.film.set_tile(index, tile_sums);
+        Ok(())
+    }
+}
+
 /// The journal of one job, open for appending.
 pub struct Journal {
     dir: PathBuf,
@@ -390,10 +593,6 @@ impl Journal {
         empty: Film,
     ) -> Result<Recovered, JournalError> {
         let shown = path.display().to_string();
-        let corrupt = |message: String| JournalError::Corrupt {
-            path: shown.clone(),
-            message,
-        };
         let io = |source| JournalError::Io {
             path: shown.clone(),
             source,
@@ -401,146 +600,32 @@ impl Journal {
         let file = File::open(path).map_err(io)?;
         let size = file.metadata().map_err(io)?.len();
         let mut reader = std::io::BufReader::with_capacity(1 << 20, file);
-        let tiles = empty.tiles();
-        let mut film = empty.clone();
-        let mut covered: HashMap<BatchId, u32> = HashMap::new();
+        let mut replay = Replay::new(shown.clone(), empty);
         let mut records = 0usize;
         let mut offset = 0u64;
         let mut warning = None;
         let mut payload = Vec::new();
-        let mut sums = Vec::new();
         while offset < size {
-            let torn = |what: &str| {
-                format!(
-                    "discarded a damaged final record at byte {offset} ({what}): a write cut short by a crash; its batches will be rendered again"
-                )
-            };
-            if size - offset < FRAME as u64 {
-                warning = Some(torn("incomplete frame"));
-                break;
-            }
-            let mut head = [0u8; FRAME];
-            reader.read_exact(&mut head).map_err(io)?;
-            if offset == 0
-                && let Some((_, v)) = OLD_MAGICS.iter().find(|(m, _)| head[..4] == m[..])
-            {
-                return Err(corrupt(format!(
-                    "written by an older tessera (journal format {v}; this build reads format 3); --fresh starts over"
-                )));
-            }
-            if &head[..4] != MAGIC {
-                return Err(corrupt(format!(
-                    "byte {offset}: not a record (bad magic); the file is damaged; --fresh starts over"
-                )));
-            }
-            let kind = head[4];
-            let len = u64::from_le_bytes(head[5..13].try_into().expect("8 bytes"));
-            if head[13..17] != frame_check(kind, len) {
-                return Err(corrupt(format!(
-                    "byte {offset}: damaged record header; the file is damaged; --fresh starts over"
-                )));
-            }
-            let total = (FRAME as u64)
-                .saturating_add(len)
-                .saturating_add(CHECK as u64);
-            if total > size - offset {
-                warning = Some(torn("incomplete record"));
-                break;
-            }
-            payload.resize(len as usize, 0);
-            reader.read_exact(&mut payload).map_err(io)?;
-            let mut check = [0u8; CHECK];
-            reader.read_exact(&mut check).map_err(io)?;
-            if check != checksum(kind, &[&payload]) {
-                if offset + total == size {
-                    warning = Some(torn("checksum mismatch"));
+            let (kind, total) = match read_frame(&mut reader, &shown, offset, size, &mut payload)? {
+                Frame::Record { kind, total } => (kind, total),
+                Frame::Torn(what) => {
+                    warning = Some(format!(
+                        "discarded a damaged final record at byte {offset} ({what}): a write cut short by a crash; its batches will be rendered again"
+                    ));
                     break;
                 }
-                return Err(corrupt(format!(
-                    "byte {offset}: record checksum mismatch in the middle of the journal; the file is damaged; --fresh starts over"
-                )));
-            }
+            };
             let at = offset;
             offset += total;
             if at == 0 {
-                if kind != KIND_HEADER {
-                    return Err(corrupt("no header: not a tessera journal".into()));
-                }
-                let theirs = JournalHeader::decode(&payload)
-                    .ok_or_else(|| corrupt("unreadable header".into()))?;
-                let differences = header.differences(&theirs);
-                if !differences.is_empty() {
-                    return Err(JournalError::OtherJob {
-                        path: shown,
-                        differences,
-                    });
-                }
+                check_header(&shown, kind, &payload, header)?;
                 continue;
             }
             records += 1;
-            match kind {
-                KIND_BATCH => {
-                    if payload.len() < 16 {
-                        return Err(corrupt(format!("byte {at}: short batch record")));
-                    }
-                    let c = coverage_at(&payload, 0);
-                    if cover(&mut covered, c, tiles.len())
-                        .map_err(|m| corrupt(format!("byte {at}: {m}")))?
-                    {
-                        let tile = tiles[c.batch.tile as usize];
-                        tessera_job::sums::decode_sums_into(
-                            &payload[16..],
-                            tile.pixel_count(),
-                            (c.end - c.begin) as u64,
-                            &mut sums,
-                        )
-                        .map_err(|e| corrupt(format!("byte {at}: {e}")))?;
-                        film.add_tile(&tile, &sums);
-                    }
-                }
-                KIND_COVERAGE => {
-                    let n = payload
-                        .get(..8)
-                        .map(|b| u64::from_le_bytes(b.try_into().expect("8")))
-                        .ok_or_else(|| corrupt(format!("byte {at}: short coverage record")))?;
-                    if (n as u128) * 16 + 8 != payload.len() as u128 {
-                        return Err(corrupt(format!(
-                            "byte {at}: coverage record of the wrong size"
-                        )));
-                    }
-                    // A snapshot replaces everything before it.
-                    covered.clear();
-                    film = empty.clone();
-                    for i in 0..n as usize {
-                        cover(&mut covered, coverage_at(&payload, 8 + i * 16), tiles.len())
-                            .map_err(|m| corrupt(format!("byte {at}: {m}")))?;
-                    }
-                }
-                KIND_TILE => {
-                    let index = payload
-                        .get(..4)
-                        .map(|_| u32_at(&payload, 0) as usize)
-                        .filter(|&i| i < tiles.len())
-                        .ok_or_else(|| corrupt(format!("byte {at}: a tile outside the job")))?;
-                    let pixels = tiles[index].pixel_count();
-                    let sums_at = 4 + pixels * 8;
-                    if payload.len() < sums_at {
-                        return Err(corrupt(format!("byte {at}: tile record of the wrong size")));
-                    }
-                    let mut tile_sums =
-                        tessera_job::sums::decode_sums(&payload[sums_at..], pixels, 0)
-                            .map_err(|e| corrupt(format!("byte {at}: {e}")))?;
-                    for (i, p) in tile_sums.iter_mut().enumerate() {
-                        let o = 4 + i * 8;
-                        p.count = u64::from_le_bytes(payload[o..o + 8].try_into().expect("8"));
-                    }
-                    film.set_tile(index, tile_sums);
-                }
-                _ => return Err(corrupt(format!("byte {at}: unknown record kind {kind}"))),
-            }
+            replay.apply(kind, &payload, at)?;
         }
         if offset == 0 {
-            return Err(corrupt("no header: not a tessera journal".into()));
+            return Err(replay.corrupt("no header: not a tessera journal".into()));
         }
         if warning.is_some() {
             // Cut the torn tail so that appends continue from a consistent file.
@@ -550,8 +635,8 @@ impl Journal {
                 .map_err(io)?;
         }
         Ok(Recovered {
-            film,
-            covered,
+            film: replay.film,
+            covered: replay.covered,
             records,
             warning,
         })
