@@ -6,8 +6,8 @@
 //! a path. This crate has no networking: its dependencies (see Cargo.toml) hold no tokio,
 //! tonic or prost, so the rule is kept by the build.
 //!
-//! The math is in `shared/ESTIMATOR.md`; `ARCHITECTURE.md` at the repository root maps the
-//! modules.
+//! The math is in `docs/estimator.md` at the repository root (its §9 says which function
+//! estimates which term); `ARCHITECTURE.md` maps the modules.
 
 // `!(x > 0.0)` is deliberate throughout: it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

@@ -1,6 +1,6 @@
 //! `L_direct`: at a surface point, ONE emitter chosen by the light sampler, one point on it,
-//! one shadow ray (ESTIMATOR.md, section 3), weighted by multiple importance sampling against
-//! the BSDF's own sampling of the same light (section 8) when MIS is on.
+//! one shadow ray (docs/estimator.md §3), weighted by multiple importance sampling against
+//! the BSDF's own sampling of the same light (§8) when MIS is on.
 
 use glam::Vec3A;
 use tessera_job::PathStats;

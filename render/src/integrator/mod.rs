@@ -1,5 +1,5 @@
 //! The path-traced estimator of `L(p, o) = Le(p, o) + L_direct(p, o) + L_indirect(p, o)`
-//! (ESTIMATOR.md), in pbrt-v4's `PathIntegrator` shape: [`path::radiance`] follows a path,
+//! (docs/estimator.md), in pbrt-v4's `PathIntegrator` shape: [`path::radiance`] follows a path,
 //! [`direct::estimate_direct`] samples one emitter at each vertex (its shadow ray is a
 //! [`Visibility`]), [`roulette`] ends paths without bias. [`simple`] is the plain reference the production estimator is tested
 //! against. Imports no I/O, no async.

@@ -1,4 +1,4 @@
-//! Where paths stop (ESTIMATOR.md, section 5): after a few segments a path goes on with
+//! Where paths stop (docs/estimator.md §5): after a few segments a path goes on with
 //! probability `P` and its throughput is divided by `P`, which leaves the expectation unchanged.
 
 use glam::Vec3A;

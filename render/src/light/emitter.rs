@@ -1,6 +1,6 @@
 //! An emitter: one emissive triangle, a uniform, one-sided, Lambertian area light. It samples a
 //! point uniformly over its area, so the density of a point chosen after the emitter itself was
-//! chosen with probability `pmf` is `pmf / A` per unit area (ESTIMATOR.md, section 3).
+//! chosen with probability `pmf` is `pmf / A` per unit area (docs/estimator.md §3).
 
 use glam::Vec3A;
 

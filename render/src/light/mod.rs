@@ -1,4 +1,4 @@
-//! Direct lighting's two choices (ESTIMATOR.md, section 3): which ONE emitter, by a discrete
+//! Direct lighting's two choices (docs/estimator.md §3): which ONE emitter, by a discrete
 //! `pmf(s)` over the emitters ([`LightSampler`]), and a point on it ([`Emitter::sample`], per
 //! unit area). Any pmf is unbiased as long as it is positive for every emitter that can light
 //! the point; the strategies differ only in variance. Each strategy is its own type in its own
