@@ -184,7 +184,7 @@ fn many_lights_spatial_has_far_lower_variance_than_uniform_and_power() {
     );
     // Variance at equal samples, from the samples themselves (deterministic: fixed seeds). The
     // efficiency — which also needs the time per sample — is a benchmark figure, not a timed
-    // test: `tessera converge scenes/hard/many-lights/scene.toml` prints it (see README).
+    // test: `tessera converge scenes/hard/many-lights/scene.toml` prints it (see docs/performance.md).
     let mask = directly_visible_emitter_mask(&scene);
     let variance = |kind| -> f64 {
         let film = render(&scene, &settings(64, kind));
