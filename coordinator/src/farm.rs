@@ -493,13 +493,13 @@ impl Farm {
         if samples_per_second.is_finite() && samples_per_second > 0.0 {
             w.samples_per_second = samples_per_second;
         }
-        let (name, address, threads) = (w.name.clone(), w.address.clone(), w.threads);
+        let threads = w.threads;
         let order = self.order();
         for backups in [false, true] {
             for &i in &order {
                 let job = &mut self.jobs[i];
                 let live = job.live.as_mut().expect("runnable jobs are live");
-                live.state.admit(worker, &name, &address, threads, now);
+                live.state.admit(worker, threads, now);
                 let out =
                     live.state
                         .lease_with(worker, samples_per_second, in_hand, now, backups)?;

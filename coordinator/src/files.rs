@@ -20,8 +20,8 @@ pub struct JobFiles {
     pub image_at_checkpoints: bool,
     /// Keep the journal once the job is complete (to add samples later).
     pub keep_journal: bool,
-    /// The output's lock, held while the job is open in this process.
-    pub lock: Option<OutputLock>,
+    /// The output's lock, held (never read) while the job is open in this process.
+    pub _lock: Option<OutputLock>,
 }
 
 impl JobFiles {
@@ -33,7 +33,7 @@ impl JobFiles {
             preview: None,
             image_at_checkpoints: false,
             keep_journal: false,
-            lock: None,
+            _lock: None,
         }
     }
 }

@@ -59,8 +59,6 @@ pub enum RequestError {
 
 #[derive(Debug)]
 struct Worker {
-    name: String,
-    address: String,
     last_seen: Instant,
     /// Batches this worker holds a lease on.
     leased: HashSet<BatchId>,
@@ -99,19 +97,6 @@ pub struct WorkerStatus {
     pub busy: f64,
     /// Seconds since its last call.
     pub silent_secs: f64,
-}
-
-/// Where the job stands.
-#[derive(Debug, Clone, PartialEq)]
-pub struct JobStatus {
-    pub samples_done: u64,
-    pub total_samples: u64,
-    /// Samples that were in the film when the job started (a resume).
-    pub resumed_samples: u64,
-    pub batch_count: usize,
-    pub counters: JobCounters,
-    pub complete: bool,
-    pub workers: Vec<WorkerStatus>,
 }
 
 /// Counters for the report.
@@ -298,43 +283,12 @@ impl JobState {
         }
     }
 
-    /// Where the job stands at `now`, with every worker.
-    pub fn status(&self, now: Instant) -> JobStatus {
-        let mut workers: Vec<WorkerStatus> = self
-            .workers
-            .iter()
-            .map(|(id, w)| WorkerStatus {
-                id: id.clone(),
-                name: w.name.clone(),
-                address: w.address.clone(),
-                threads: w.threads,
-                samples_per_second: w.samples_per_second,
-                batches_held: w.leased.len(),
-                busy: 0.0,
-                silent_secs: now.saturating_duration_since(w.last_seen).as_secs_f64(),
-            })
-            .collect();
-        // In the order they joined (`#2` before `#10`).
-        workers.sort_by_key(|w| (w.id.len(), w.id.clone()));
-        JobStatus {
-            samples_done: self.counters.samples_merged,
-            total_samples: self.total_samples,
-            resumed_samples: self.resumed_samples,
-            batch_count: self.plan.batch_count(),
-            counters: self.counters,
-            complete: self.is_complete(),
-            workers,
-        }
-    }
-
     /// A worker the farm knows already (by its id) starts taking work from this job. Nothing is
     /// published: the farm announces workers once, not once per job.
-    pub fn admit(&mut self, id: &str, name: &str, address: &str, threads: u32, now: Instant) {
+    pub fn admit(&mut self, id: &str, threads: u32, now: Instant) {
         self.workers
             .entry(id.to_string())
             .or_insert_with(|| Worker {
-                name: name.to_string(),
-                address: address.to_string(),
                 last_seen: now,
                 leased: HashSet::new(),
                 samples_per_second: 0.0,
@@ -399,6 +353,7 @@ impl JobState {
     /// Hand `worker` about [`LEASE_TARGET`] of work at `samples_per_second` (its own measure;
     /// with none yet, 2 batches). With the queue empty, a worker with no more than its threads'
     /// worth of `in_hand` unfinished batches gets backups; a busier one gets nothing yet.
+    #[cfg(test)]
     pub fn lease(
         &mut self,
         worker: &str,
@@ -623,7 +578,8 @@ mod tests {
         ) -> Result<String, RequestError> {
             let id = format!("#{}", self.next_worker);
             self.next_worker += 1;
-            self.admit(&id, name, address, threads, now);
+            let _ = (name, address);
+            self.admit(&id, threads, now);
             Ok(id)
         }
     }
@@ -812,34 +768,22 @@ mod tests {
     }
 
     #[test]
-    fn status_shows_progress_and_every_worker() {
+    fn progress_counts_merged_samples_and_workers() {
         let mut s = state();
         let t = Instant::now();
         let a = s.join("alpha", "10.0.0.1:1", 4, t).unwrap();
-        let b = s.join("beta", "10.0.0.2:1", 2, t).unwrap();
+        s.join("beta", "10.0.0.2:1", 2, t).unwrap();
         let lease = s.lease(&a, 5000.0, 0, t).unwrap();
         let first = lease.batches[0];
         let bytes = sums(&s, first, 1.0);
         s.submit(&a, first, &bytes, PathStats::default(), t)
             .unwrap();
-        let status = s.status(t + Duration::from_secs(2));
-        assert_eq!(status.samples_done, s.plan().batch_samples(first));
-        assert_eq!(status.total_samples, 8 * 4 * 4);
-        assert_eq!((status.batch_count, status.complete), (4, false));
-        assert_eq!(status.counters.merged, 1);
-        let names: Vec<&str> = status.workers.iter().map(|w| w.name.as_str()).collect();
-        assert_eq!(names, ["alpha", "beta"]);
-        let wa = &status.workers[0];
-        assert_eq!((wa.id.as_str(), wa.threads), (a.as_str(), 4));
-        assert_eq!(wa.batches_held, lease.batches.len() - 1);
-        assert_eq!(wa.samples_per_second, 5000.0);
-        assert!((wa.silent_secs - 2.0).abs() < 1e-9);
-        assert_eq!(status.workers[1].id, b);
+        assert_eq!(s.counters().merged, 1);
         assert_eq!(
             s.progress(),
             Event::Progress {
-                samples_done: status.samples_done,
-                total: status.total_samples,
+                samples_done: s.plan().batch_samples(first),
+                total: 8 * 4 * 4,
                 resumed: 0,
                 workers: 2
             }

@@ -153,7 +153,7 @@ fn open(queue: &Queue, job: JobConfig) -> Result<Opened, CoordinatorError> {
         preview: job.preview.clone(),
         image_at_checkpoints: true,
         keep_journal: job.keep_journal,
-        lock: Some(lock),
+        _lock: Some(lock),
     };
     let checked = Checked {
         name: job.bundle.name.clone(),
