@@ -12,6 +12,21 @@ use std::time::SystemTime;
 
 use tessera_job::bundle::{ChunkHash, chunk_hash};
 
+/// Why the cache could not be opened or could not store a chunk: the folder concerned and
+/// the OS's error (in the message, which is the whole sentence an operator reads).
+#[derive(Debug, thiserror::Error)]
+pub enum CacheError {
+    #[error("cache folder {}: {error}", dir.display())]
+    Open { dir: PathBuf, error: std::io::Error },
+    /// Storing chunk `chunk`: the message names the cache's folder, where the fix is.
+    #[error("cache folder {}: {error}", dir.display())]
+    Store {
+        dir: PathBuf,
+        chunk: ChunkHash,
+        error: std::io::Error,
+    },
+}
+
 pub struct ChunkCache {
     dir: PathBuf,
     max_bytes: u64,
@@ -23,8 +38,11 @@ fn hex(h: &ChunkHash) -> String {
 
 impl ChunkCache {
     /// A cache in `dir` (created if missing) holding at most `max_bytes` of chunks.
-    pub fn open(dir: &Path, max_bytes: u64) -> Result<ChunkCache, String> {
-        std::fs::create_dir_all(dir).map_err(|e| format!("cache folder {}: {e}", dir.display()))?;
+    pub fn open(dir: &Path, max_bytes: u64) -> Result<ChunkCache, CacheError> {
+        std::fs::create_dir_all(dir).map_err(|error| CacheError::Open {
+            dir: dir.to_path_buf(),
+            error,
+        })?;
         Ok(ChunkCache {
             dir: dir.to_path_buf(),
             max_bytes,
@@ -57,10 +75,14 @@ impl ChunkCache {
     }
 
     /// Store chunk `h` (its bytes already checked against it), atomically.
-    pub fn put(&self, h: &ChunkHash, bytes: &[u8]) -> Result<(), String> {
+    pub fn put(&self, h: &ChunkHash, bytes: &[u8]) -> Result<(), CacheError> {
         let path = self.path(h);
         let dir = path.parent().expect("a chunk's folder");
-        let fail = |e: std::io::Error| format!("cache folder {}: {e}", self.dir.display());
+        let fail = |error| CacheError::Store {
+            dir: self.dir.clone(),
+            chunk: *h,
+            error,
+        };
         std::fs::create_dir_all(dir).map_err(fail)?;
         tessera_job::exr::write_atomically(&path, |w| std::io::Write::write_all(w, bytes))
             .map_err(fail)
@@ -108,6 +130,23 @@ impl ChunkCache {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_folder_that_cannot_be_made_is_named() {
+        let file = std::env::temp_dir().join(format!("tessera-cache-file-{}", std::process::id()));
+        std::fs::write(&file, b"not a folder").unwrap();
+        let dir = file.join("cache");
+        let e = ChunkCache::open(&dir, 1)
+            .err()
+            .expect("no folder under a file");
+        assert!(
+            matches!(&e, CacheError::Open { dir: d, .. } if d == &dir),
+            "{e:?}"
+        );
+        let says = format!("cache folder {}: ", dir.display());
+        assert!(e.to_string().starts_with(&says), "{e}");
+        std::fs::remove_file(&file).unwrap();
+    }
 
     #[test]
     fn chunks_round_trip_damage_is_dropped_and_the_cap_evicts_the_oldest() {

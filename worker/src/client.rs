@@ -14,39 +14,137 @@ const MAX_MESSAGE: usize = 1 << 30;
 
 pub(crate) type Client = CoordinatorClient<InterceptedService<Channel, TokenInterceptor>>;
 
-/// Why the worker could not talk to the coordinator.
-#[derive(Debug, PartialEq)]
-pub(crate) enum Failure {
-    /// A mistake in the worker's set-up (URL, TLS): trying again cannot help.
-    Setup(String),
-    /// The coordinator is not reachable now (not started, restarting, the network): try again.
-    Passing(String),
+/// A `--coordinator` URL that cannot work with the TLS flags given (or at all): a set-up
+/// mistake, found before any connection.
+#[derive(Debug, thiserror::Error)]
+pub enum UrlError {
+    #[error(
+        "--coordinator {url}: no scheme; write http://{url} (or https://{url} with --ca for a coordinator that speaks TLS)"
+    )]
+    NoScheme { url: String },
+    #[error("--coordinator {url}: not a URL ({error})")]
+    NotAUrl {
+        url: String,
+        error: tonic::codegen::http::uri::InvalidUri,
+    },
+    #[error("--coordinator {url}: no host name")]
+    NoHost { url: String },
+    /// `rest`: the URL after its scheme.
+    #[error(
+        "--ca is given but --coordinator {url} is plain http://: write https://{rest} to speak TLS"
+    )]
+    CaForPlain { url: String, rest: String },
+    #[error(
+        "--coordinator {url} speaks TLS but no --ca was given: pass --ca with the PEM certificate of the authority that signed the coordinator's certificate"
+    )]
+    NoCa { url: String },
+    #[error(
+        "--coordinator {url}: the scheme must be http:// (plain) or https:// (TLS), not {scheme}://"
+    )]
+    Scheme { url: String, scheme: String },
+}
+
+/// Why the worker does not trust the coordinator's certificate.
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum Distrust {
+    /// Signed by another authority than `--ca` (or its signature does not verify).
+    #[error("it is not signed by the authority in --ca: pass the CA certificate that signed it")]
+    UnknownIssuer,
+    /// Its subjectAltNames do not list `name`, the host the worker connected to.
+    #[error(
+        "it is not issued for the name {name}: connect by a name (or address) its subjectAltName lists"
+    )]
+    NotValidForName { name: String },
+    #[error("it has expired: renew it on the coordinator")]
+    Expired,
+    /// Another verification failure, in the TLS library's words.
+    #[error("{detail}: check --ca and the coordinator's --tls-cert")]
+    Other { detail: String },
+}
+
+/// Why the worker could not talk to the coordinator, with the fix: a set-up mistake (the
+/// worker stops, see [`ConnectError::is_setup`]) or a passing failure (it tries again).
+#[derive(Debug, thiserror::Error)]
+pub enum ConnectError {
+    #[error(transparent)]
+    Url(#[from] UrlError),
+    /// The URL passed [`check_url`] but tonic cannot make an endpoint of it.
+    #[error("--coordinator {url}: {detail}")]
+    Endpoint { url: String, detail: String },
+    #[error("TLS set-up for {url}: {detail}")]
+    TlsSetup { url: String, detail: String },
+    #[error("the coordinator at {url} has a TLS certificate this worker does not trust: {why}")]
+    Untrusted { url: String, why: Distrust },
+    /// A plain-text connection to the coordinator's TLS port.
+    #[error(
+        "the coordinator at {host} speaks TLS: write https:// and pass --ca with the authority that signed its certificate"
+    )]
+    SpeaksTls { host: String },
+    /// A TLS connection to a plain-text port.
+    #[error(
+        "the coordinator at {host} answered in plain text, not TLS: write http:// without --ca, or start the coordinator with --tls-cert and --tls-key"
+    )]
+    AnsweredPlain { host: String },
+    #[error(
+        "cannot resolve the host name {name} in --coordinator {url} (check the name; trying again in case it is not registered yet)"
+    )]
+    CannotResolve { name: String, url: String },
+    #[error(
+        "nothing listens at {host} (connection refused): is the coordinator running, on that address?"
+    )]
+    Refused { host: String },
+    #[error(
+        "no answer from {host} within the connect timeout: is the address right, or a firewall in the way?"
+    )]
+    TimedOut { host: String },
+    /// A plain connection closed (or answered in something other than HTTP/2) at its start:
+    /// likely a TLS port.
+    #[error(
+        "the coordinator at {host} closed the connection at its start ({detail}): if it speaks TLS, write https:// and pass --ca"
+    )]
+    ClosedAtStart { host: String, detail: String },
+    /// Anything else, in the words of the error and its sources.
+    #[error("cannot talk to the coordinator at {url}: {detail}")]
+    Other { url: String, detail: String },
+}
+
+impl ConnectError {
+    /// A mistake in the worker's set-up (URL, TLS): trying again cannot help. Otherwise the
+    /// coordinator is not reachable now (not started, restarting, the network): try again.
+    pub fn is_setup(&self) -> bool {
+        use ConnectError as E;
+        match self {
+            E::Url(_) | E::Endpoint { .. } | E::TlsSetup { .. } | E::Untrusted { .. } => true,
+            E::SpeaksTls { .. } | E::AnsweredPlain { .. } => true,
+            E::CannotResolve { .. } | E::Refused { .. } | E::TimedOut { .. } => false,
+            E::ClosedAtStart { .. } | E::Other { .. } => false,
+        }
+    }
 }
 
 /// Check `--coordinator` and `--ca` against each other before any connection.
-pub(crate) fn check_url(url: &str, has_ca: bool) -> Result<(), String> {
+pub(crate) fn check_url(url: &str, has_ca: bool) -> Result<(), UrlError> {
+    let url_ = || url.to_string();
     let Some((scheme, rest)) = url.split_once("://") else {
-        return Err(format!(
-            "--coordinator {url}: no scheme; write http://{url} (or https://{url} with --ca for a coordinator that speaks TLS)"
-        ));
+        return Err(UrlError::NoScheme { url: url_() });
     };
     let uri: tonic::codegen::http::Uri = url
         .parse()
-        .map_err(|e| format!("--coordinator {url}: not a URL ({e})"))?;
+        .map_err(|error| UrlError::NotAUrl { url: url_(), error })?;
     if uri.host().is_none_or(str::is_empty) {
-        return Err(format!("--coordinator {url}: no host name"));
+        return Err(UrlError::NoHost { url: url_() });
     }
     match (scheme.to_ascii_lowercase().as_str(), has_ca) {
         ("http", false) | ("https", true) => Ok(()),
-        ("http", true) => Err(format!(
-            "--ca is given but --coordinator {url} is plain http://: write https://{rest} to speak TLS"
-        )),
-        ("https", false) => Err(format!(
-            "--coordinator {url} speaks TLS but no --ca was given: pass --ca with the PEM certificate of the authority that signed the coordinator's certificate"
-        )),
-        _ => Err(format!(
-            "--coordinator {url}: the scheme must be http:// (plain) or https:// (TLS), not {scheme}://"
-        )),
+        ("http", true) => Err(UrlError::CaForPlain {
+            url: url_(),
+            rest: rest.to_string(),
+        }),
+        ("https", false) => Err(UrlError::NoCa { url: url_() }),
+        _ => Err(UrlError::Scheme {
+            url: url_(),
+            scheme: scheme.to_string(),
+        }),
     }
 }
 
@@ -54,7 +152,7 @@ pub(crate) async fn connect(
     url: &str,
     token: &TokenInterceptor,
     ca: Option<&[u8]>,
-) -> Result<Client, Failure> {
+) -> Result<Client, ConnectError> {
     let channel = channel(url, ca).await?;
     Ok(CoordinatorClient::with_interceptor(channel, token.clone())
         .max_decoding_message_size(MAX_MESSAGE)
@@ -63,10 +161,13 @@ pub(crate) async fn connect(
 
 /// A connection to the coordinator at `url` (TLS with `ca`), its URL checked first; a failure
 /// explained by its cause and the fix.
-pub(crate) async fn channel(url: &str, ca: Option<&[u8]>) -> Result<Channel, Failure> {
-    check_url(url, ca.is_some()).map_err(Failure::Setup)?;
-    let mut endpoint = Endpoint::from_shared(url.to_string())
-        .map_err(|e| Failure::Setup(format!("--coordinator {url}: {}", causes(&e))))?;
+pub(crate) async fn channel(url: &str, ca: Option<&[u8]>) -> Result<Channel, ConnectError> {
+    check_url(url, ca.is_some())?;
+    let mut endpoint =
+        Endpoint::from_shared(url.to_string()).map_err(|e| ConnectError::Endpoint {
+            url: url.to_string(),
+            detail: causes(&e),
+        })?;
     if let Some(ca) = ca {
         let host = endpoint
             .uri()
@@ -80,7 +181,10 @@ pub(crate) async fn channel(url: &str, ca: Option<&[u8]>) -> Result<Channel, Fai
                     .ca_certificate(Certificate::from_pem(ca))
                     .domain_name(host),
             )
-            .map_err(|e| Failure::Setup(format!("TLS set-up for {url}: {}", causes(&e))))?;
+            .map_err(|e| ConnectError::TlsSetup {
+                url: url.to_string(),
+                detail: causes(&e),
+            })?;
     }
     endpoint
         .connect_timeout(Duration::from_secs(3))
@@ -95,21 +199,27 @@ pub(crate) async fn channel(url: &str, ca: Option<&[u8]>) -> Result<Channel, Fai
 
 /// A connection failure to `url` as its cause and its fix, from the error's text `causes`
 /// (the chain hyper, rustls and the OS give).
-pub(crate) fn explain(url: &str, causes: &str) -> Failure {
+pub(crate) fn explain(url: &str, causes: &str) -> ConnectError {
     explain_with(url, causes, "")
 }
 
-/// [`explain`], also looking in `hidden` (detail not worth showing: the debug form of an
-/// HTTP/2 GOAWAY carries the coordinator's own words).
-pub(crate) fn explain_with(url: &str, causes: &str, hidden: &str) -> Failure {
-    let lower = format!("{causes} {hidden}").to_ascii_lowercase();
+/// The host (and port) of `url`, and the host's name alone.
+fn host_and_name(url: &str) -> (&str, &str) {
     let host = url
         .split_once("://")
         .map_or(url, |(_, rest)| rest)
         .split('/')
         .next()
         .unwrap_or(url);
-    let name = host.rsplit_once(':').map_or(host, |(h, _)| h);
+    (host, host.rsplit_once(':').map_or(host, |(h, _)| h))
+}
+
+/// [`explain`], also looking in `hidden` (detail not worth showing: the debug form of an
+/// HTTP/2 GOAWAY carries the coordinator's own words).
+pub(crate) fn explain_with(url: &str, causes: &str, hidden: &str) -> ConnectError {
+    let lower = format!("{causes} {hidden}").to_ascii_lowercase();
+    let (host, name) = host_and_name(url);
+    let (url, host, name) = (url.to_string(), host.to_string(), name.to_string());
     if lower.contains("invalid peer certificate") {
         let why = if [
             "unknownissuer",
@@ -120,56 +230,47 @@ pub(crate) fn explain_with(url: &str, causes: &str, hidden: &str) -> Failure {
         .iter()
         .any(|k| lower.contains(k))
         {
-            "it is not signed by the authority in --ca: pass the CA certificate that signed it"
-                .to_string()
+            Distrust::UnknownIssuer
         } else if lower.contains("notvalidforname") || lower.contains("not valid for name") {
-            format!(
-                "it is not issued for the name {name}: connect by a name (or address) its subjectAltName lists"
-            )
+            Distrust::NotValidForName { name }
         } else if lower.contains("expired") {
-            "it has expired: renew it on the coordinator".to_string()
+            Distrust::Expired
         } else {
-            format!("{causes}: check --ca and the coordinator's --tls-cert")
+            Distrust::Other {
+                detail: causes.to_string(),
+            }
         };
-        return Failure::Setup(format!(
-            "the coordinator at {url} has a TLS certificate this worker does not trust: {why}"
-        ));
+        return ConnectError::Untrusted { url, why };
     }
     if lower.contains("this coordinator speaks tls") {
-        return Failure::Setup(format!(
-            "the coordinator at {host} speaks TLS: write https:// and pass --ca with the authority that signed its certificate"
-        ));
+        return ConnectError::SpeaksTls { host };
     }
     if lower.contains("corrupt message") || lower.contains("invalidcontenttype") {
-        return Failure::Setup(format!(
-            "the coordinator at {host} answered in plain text, not TLS: write http:// without --ca, or start the coordinator with --tls-cert and --tls-key"
-        ));
+        return ConnectError::AnsweredPlain { host };
     }
     if lower.contains("dns error") || lower.contains("failed to lookup address") {
-        return Failure::Passing(format!(
-            "cannot resolve the host name {name} in --coordinator {url} (check the name; trying again in case it is not registered yet)"
-        ));
+        return ConnectError::CannotResolve { name, url };
     }
     if lower.contains("connection refused") {
-        return Failure::Passing(format!(
-            "nothing listens at {host} (connection refused): is the coordinator running, on that address?"
-        ));
+        return ConnectError::Refused { host };
     }
     if lower.contains("timed out") || lower.contains("deadline") {
-        return Failure::Passing(format!(
-            "no answer from {host} within the connect timeout: is the address right, or a firewall in the way?"
-        ));
+        return ConnectError::TimedOut { host };
     }
     if url.starts_with("http://")
         && (lower.contains("broken pipe")
             || lower.contains("frame with invalid size")
             || lower.contains("connection reset"))
     {
-        return Failure::Passing(format!(
-            "the coordinator at {host} closed the connection at its start ({causes}): if it speaks TLS, write https:// and pass --ca"
-        ));
+        return ConnectError::ClosedAtStart {
+            host,
+            detail: causes.to_string(),
+        };
     }
-    Failure::Passing(format!("cannot talk to the coordinator at {url}: {causes}"))
+    ConnectError::Other {
+        url,
+        detail: causes.to_string(),
+    }
 }
 
 /// A status's message and its sources (a transport failure inside a call).
@@ -209,33 +310,43 @@ mod tests {
     fn urls_are_checked_against_the_tls_flags() {
         assert!(check_url("http://127.0.0.1:7878", false).is_ok());
         assert!(check_url("https://farm.example:7878", true).is_ok());
-        let no_scheme = check_url("127.0.0.1:7878", false).unwrap_err();
+        let no_scheme = check_url("127.0.0.1:7878", false).unwrap_err().to_string();
         assert!(
             no_scheme.contains("write http://127.0.0.1:7878"),
             "{no_scheme}"
         );
-        let no_ca = check_url("https://h:1", false).unwrap_err();
+        let no_ca = check_url("https://h:1", false).unwrap_err().to_string();
         assert!(no_ca.contains("no --ca"), "{no_ca}");
-        let plain_with_ca = check_url("http://h:1", true).unwrap_err();
+        let plain_with_ca = check_url("http://h:1", true).unwrap_err().to_string();
         assert!(plain_with_ca.contains("https://h:1"), "{plain_with_ca}");
         assert!(
             check_url("ftp://h:1", false)
                 .unwrap_err()
+                .to_string()
                 .contains("scheme")
         );
-        assert!(check_url("http://:1", false).is_err());
+        assert!(matches!(
+            check_url("http://:1", false),
+            Err(UrlError::NoHost { url }) if url == "http://:1"
+        ));
+        assert!(matches!(
+            check_url("https://h:1", false),
+            Err(UrlError::NoCa { .. })
+        ));
     }
 
     #[test]
     fn failures_are_explained_and_sorted() {
         let url = "https://farm:7878";
-        let setup = |text: &str| match explain(url, text) {
-            Failure::Setup(m) => m,
-            Failure::Passing(m) => panic!("{text}: passing: {m}"),
+        let setup = |text: &str| {
+            let e = explain(url, text);
+            assert!(e.is_setup(), "{text}: passing: {e}");
+            e.to_string()
         };
-        let passing = |u: &str, text: &str| match explain(u, text) {
-            Failure::Passing(m) => m,
-            Failure::Setup(m) => panic!("{text}: set-up: {m}"),
+        let passing = |u: &str, text: &str| {
+            let e = explain(u, text);
+            assert!(!e.is_setup(), "{text}: set-up: {e}");
+            e.to_string()
         };
         assert!(setup("transport error: invalid peer certificate: UnknownIssuer").contains("--ca"));
         assert!(

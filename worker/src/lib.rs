@@ -29,26 +29,23 @@ use tokio::sync::watch;
 use tonic::Code;
 
 use crate::backoff::Backoff;
-use crate::client::{Failure, connect, explain_with};
+pub use crate::client::{ConnectError, Distrust, UrlError};
+use crate::client::{connect, explain_with};
 
 /// Why a join failed.
+#[derive(Debug, thiserror::Error)]
 enum JoinFailure {
     /// The coordinator refused this worker (token, version): it stops.
-    Refused(String),
-    /// A mistake in this worker's set-up: it stops.
-    Setup(String),
-    /// Passing: it tries again.
-    Passing(String),
+    #[error("{}", .0.message())]
+    Refused(tonic::Status),
+    /// No connection (a set-up mistake stops the worker; anything else is tried again).
+    #[error(transparent)]
+    Connect(#[from] ConnectError),
+    /// The join call failed for a passing reason: it tries again.
+    #[error("join failed: {}", .0.message())]
+    Call(tonic::Status),
 }
 
-impl From<Failure> for JoinFailure {
-    fn from(f: Failure) -> JoinFailure {
-        match f {
-            Failure::Setup(m) => JoinFailure::Setup(m),
-            Failure::Passing(m) => JoinFailure::Passing(m),
-        }
-    }
-}
 use crate::scenes::{Loader, Scenes, fetch_bundle};
 use crate::session::{Session, SessionEnd};
 use crate::summary::Totals;
@@ -77,12 +74,22 @@ pub struct WorkerConfig {
     pub prefetch_only: bool,
 }
 
+/// Why a worker stopped before its job was done.
 #[derive(Debug, thiserror::Error)]
 pub enum WorkerError {
-    #[error("the coordinator refused this worker: {0}")]
-    Refused(String),
+    /// The coordinator refused this worker (its token, its protocol or estimator version).
+    #[error("the coordinator refused this worker: {message}")]
+    Refused { code: Code, message: String },
+    #[error("cannot start render threads: {0}")]
+    RenderThreads(rayon::ThreadPoolBuildError),
+    /// The shared token cannot be sent (tessera-proto's words).
     #[error("{0}")]
-    Fatal(String),
+    Token(String),
+    /// A set-up mistake: the URL, the TLS flags, the coordinator's certificate.
+    #[error(transparent)]
+    Connect(ConnectError),
+    #[error("the coordinator has no job whose scene could be prefetched")]
+    NothingToPrefetch,
 }
 
 /// Run a worker until the job is done or it is interrupted. `interrupts` counts Ctrl-Cs.
@@ -96,9 +103,9 @@ pub async fn run(
         rayon::ThreadPoolBuilder::new()
             .num_threads(config.threads)
             .build()
-            .map_err(|e| WorkerError::Fatal(format!("cannot start render threads: {e}")))?,
+            .map_err(WorkerError::RenderThreads)?,
     );
-    let token = TokenInterceptor::new(config.token.as_deref()).map_err(WorkerError::Fatal)?;
+    let token = TokenInterceptor::new(config.token.as_deref()).map_err(WorkerError::Token)?;
     // Scenes by bundle hash, kept across jobs and reconnections.
     let scenes: Scenes = Arc::new(Mutex::new(HashMap::new()));
     if let Some((hash, scene)) = &config.preloaded {
@@ -128,7 +135,7 @@ pub async fn run(
                 .await
                 .map_err(|s| {
                     if matches!(s.code(), Code::FailedPrecondition | Code::Unauthenticated) {
-                        JoinFailure::Refused(s.message().to_string())
+                        JoinFailure::Refused(s)
                     } else if s.code() == Code::Unknown || s.code() == Code::Internal {
                         // A transport failure at the first call of a connection.
                         explain_with(
@@ -138,7 +145,7 @@ pub async fn run(
                         )
                         .into()
                     } else {
-                        JoinFailure::Passing(format!("join failed: {}", s.message()))
+                        JoinFailure::Call(s)
                     }
                 })?
                 .into_inner();
@@ -146,14 +153,19 @@ pub async fn run(
         };
         let (mut client, worker_id, first_job) = match attempt.await {
             Ok(x) => x,
-            Err(JoinFailure::Refused(why)) => return Err(WorkerError::Refused(why)),
-            Err(JoinFailure::Setup(why)) => return Err(WorkerError::Fatal(why)),
-            Err(JoinFailure::Passing(e)) => {
+            Err(JoinFailure::Refused(s)) => {
+                return Err(WorkerError::Refused {
+                    code: s.code(),
+                    message: s.message().to_string(),
+                });
+            }
+            Err(JoinFailure::Connect(e)) if e.is_setup() => return Err(WorkerError::Connect(e)),
+            Err(e) => {
                 failures += 1;
                 let wait = backoff.wait();
                 if failures == 1 || failures.is_multiple_of(10) {
                     events(Event::Retrying {
-                        error: e,
+                        error: e.to_string(),
                         attempt: failures,
                         next_secs: wait.as_secs_f64(),
                     });
@@ -177,9 +189,7 @@ pub async fn run(
         backoff.reset();
         if config.prefetch_only {
             let Some(job) = first_job else {
-                return Err(WorkerError::Fatal(
-                    "the coordinator has no job whose scene could be prefetched".into(),
-                ));
+                return Err(WorkerError::NothingToPrefetch);
             };
             match fetch_bundle(&mut client, &worker_id, &job.bundle_hash, cache.as_deref()).await {
                 Ok((_, fetched)) => {
@@ -193,7 +203,9 @@ pub async fn run(
                     return Ok(totals.summary(StopReason::Prefetched, start));
                 }
                 Err(e) => {
-                    events(Event::SceneFailed { error: e });
+                    events(Event::SceneFailed {
+                        error: e.to_string(),
+                    });
                     tokio::time::sleep(backoff.wait()).await;
                     continue;
                 }
@@ -225,7 +237,9 @@ pub async fn run(
                 return Ok(totals.summary(StopReason::Interrupted, start));
             }
             SessionEnd::Lost(e) => {
-                events(Event::Lost { error: e });
+                events(Event::Lost {
+                    error: e.to_string(),
+                });
                 tokio::time::sleep(backoff.wait()).await;
             }
         }
@@ -237,8 +251,6 @@ pub async fn run(
 pub async fn connect_channel(
     url: &str,
     ca: Option<&[u8]>,
-) -> Result<tonic::transport::Channel, String> {
-    client::channel(url, ca).await.map_err(|f| match f {
-        Failure::Setup(m) | Failure::Passing(m) => m,
-    })
+) -> Result<tonic::transport::Channel, ConnectError> {
+    client::channel(url, ca).await
 }

@@ -6,14 +6,64 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use tessera_job::bundle::{Assembly, ChunkHash, Manifest};
+use tessera_job::bundle::{Assembly, ChunkHash, Manifest, ManifestError};
 use tessera_job::{Bundle, ESTIMATOR_VERSION, RenderSettings};
+use tessera_proto::convert::WireError;
 use tessera_proto::{DescribeJobRequest, FetchChunksRequest, FetchManifestRequest};
-use tessera_render::{LightSamplers, Scene};
+use tessera_render::{LightSamplers, Scene, SceneError};
+use tokio::task::JoinError;
 
 use crate::cache;
 use crate::client::Client;
 use crate::events::{Event, Events};
+
+/// Why a job's context could not be loaded: the job concerned, and what failed.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum LoadError {
+    #[error("describing job {job_id}: {}", status.message())]
+    Describe {
+        job_id: String,
+        status: tonic::Status,
+    },
+    #[error(
+        "job {job_id}'s sums come from estimator version {version}, this worker renders version {ESTIMATOR_VERSION}"
+    )]
+    Estimator { job_id: String, version: u32 },
+    #[error("the job carries no settings")]
+    NoSettings { job_id: String },
+    #[error("the job's settings: {error}")]
+    Settings { job_id: String, error: WireError },
+    #[error(transparent)]
+    Bundle(#[from] FetchError),
+    /// The bundle came whole, but is not a scene this build can load.
+    #[error("{error}")]
+    Scene { job_id: String, error: SceneError },
+    /// A blocking task (loading the scene, building the light samplers) panicked or was
+    /// cancelled.
+    #[error("{0}")]
+    Task(#[from] JoinError),
+}
+
+/// Why a scene bundle could not be fetched: the call or the piece that failed.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum FetchError {
+    #[error("fetching the bundle's manifest: {}", status.message())]
+    ManifestCall { status: tonic::Status },
+    #[error("the bundle's manifest: {0}")]
+    Manifest(ManifestError),
+    /// The chunks do not assemble into the manifest's bundle (a chunk that does not belong,
+    /// the wrong size…).
+    #[error("{0}")]
+    Assembly(ManifestError),
+    #[error("fetching the bundle's chunks: {}", status.message())]
+    ChunksCall { status: tonic::Status },
+    #[error("the coordinator sent a chunk hash of the wrong length")]
+    ChunkHashLength { length: usize },
+    #[error(transparent)]
+    Cache(#[from] cache::CacheError),
+    #[error("the bundle received does not match its content hash")]
+    Mismatch { expected: Vec<u8> },
+}
 
 /// Scenes loaded, by their bundle's content hash.
 pub(crate) type Scenes = Arc<Mutex<HashMap<Vec<u8>, Arc<Scene>>>>;
@@ -41,23 +91,31 @@ impl Loader {
         mut client: Client,
         worker_id: String,
         job_id: String,
-    ) -> Result<Arc<JobContext>, String> {
+    ) -> Result<Arc<JobContext>, LoadError> {
         let job = client
             .describe_job(DescribeJobRequest {
                 worker_id: worker_id.clone(),
                 job_id: job_id.clone(),
             })
             .await
-            .map_err(|s| format!("describing job {job_id}: {}", s.message()))?
+            .map_err(|status| LoadError::Describe {
+                job_id: job_id.clone(),
+                status,
+            })?
             .into_inner();
         if job.estimator_version != ESTIMATOR_VERSION {
-            return Err(format!(
-                "job {job_id}'s sums come from estimator version {}, this worker renders version {ESTIMATOR_VERSION}",
-                job.estimator_version
-            ));
+            return Err(LoadError::Estimator {
+                job_id,
+                version: job.estimator_version,
+            });
         }
-        let settings = RenderSettings::try_from(job.settings.ok_or("the job carries no settings")?)
-            .map_err(|e| format!("the job's settings: {e}"))?;
+        let wire = job.settings.ok_or_else(|| LoadError::NoSettings {
+            job_id: job_id.clone(),
+        })?;
+        let settings = RenderSettings::try_from(wire).map_err(|error| LoadError::Settings {
+            job_id: job_id.clone(),
+            error,
+        })?;
         let known = self
             .scenes
             .lock()
@@ -74,7 +132,15 @@ impl Loader {
                     self.cache.as_deref(),
                     &self.events,
                 )
-                .await?;
+                .await
+                .map_err(|e| match e {
+                    SceneFailure::Fetch(e) => LoadError::Bundle(e),
+                    SceneFailure::Load(error) => LoadError::Scene {
+                        job_id: job_id.clone(),
+                        error,
+                    },
+                    SceneFailure::Task(e) => LoadError::Task(e),
+                })?;
                 (self.events)(Event::SceneLoaded {
                     name: s.name.clone(),
                     triangles: s.triangle_count(),
@@ -91,14 +157,20 @@ impl Loader {
         let lights = tokio::task::spawn_blocking(move || {
             LightSamplers::new(settings.light_sampler, &for_lights.emitters)
         })
-        .await
-        .map_err(|e| e.to_string())?;
+        .await?;
         Ok(Arc::new(JobContext {
             scene,
             lights: Arc::new(lights),
             settings,
         }))
     }
+}
+
+/// Why [`fetch_scene`] failed (the caller adds the job it was for).
+enum SceneFailure {
+    Fetch(FetchError),
+    Load(SceneError),
+    Task(JoinError),
 }
 
 /// Fetch the bundle (see [`fetch_bundle`]), then load the scene (BVH included) off the async
@@ -109,13 +181,15 @@ async fn fetch_scene(
     hash: &[u8],
     cache: Option<&cache::ChunkCache>,
     events: &Events,
-) -> Result<Arc<Scene>, String> {
-    let (bundle, fetched) = fetch_bundle(client, worker_id, hash, cache).await?;
+) -> Result<Arc<Scene>, SceneFailure> {
+    let (bundle, fetched) = fetch_bundle(client, worker_id, hash, cache)
+        .await
+        .map_err(SceneFailure::Fetch)?;
     events(fetched);
     let scene = tokio::task::spawn_blocking(move || Scene::load_owned(bundle))
         .await
-        .map_err(|e| e.to_string())?
-        .map_err(|e| e.to_string())?;
+        .map_err(SceneFailure::Task)?
+        .map_err(SceneFailure::Load)?;
     Ok(Arc::new(scene))
 }
 
@@ -127,7 +201,7 @@ pub(crate) async fn fetch_bundle(
     worker_id: &str,
     hash: &[u8],
     cache: Option<&cache::ChunkCache>,
-) -> Result<(Bundle, Event), String> {
+) -> Result<(Bundle, Event), FetchError> {
     let start = Instant::now();
     let manifest = client
         .fetch_manifest(FetchManifestRequest {
@@ -135,16 +209,15 @@ pub(crate) async fn fetch_bundle(
             bundle_hash: hash.to_vec(),
         })
         .await
-        .map_err(|s| format!("fetching the bundle's manifest: {}", s.message()))?
+        .map_err(|status| FetchError::ManifestCall { status })?
         .into_inner();
-    let manifest =
-        Manifest::try_from(manifest).map_err(|e| format!("the bundle's manifest: {e}"))?;
-    let mut assembly = Assembly::new(&manifest).map_err(|e| e.to_string())?;
+    let manifest = Manifest::try_from(manifest).map_err(FetchError::Manifest)?;
+    let mut assembly = Assembly::new(&manifest).map_err(FetchError::Assembly)?;
     let distinct: Vec<ChunkHash> = manifest.distinct_chunks().iter().map(|d| d.0).collect();
     if let Some(cache) = cache {
         for h in &distinct {
             if let Some(bytes) = cache.get(h) {
-                assembly.place(h, &bytes).map_err(|e| e.to_string())?;
+                assembly.place(h, &bytes).map_err(FetchError::Assembly)?;
             }
         }
     }
@@ -162,25 +235,32 @@ pub(crate) async fn fetch_bundle(
                 chunks: missing.iter().map(|h| h.to_vec()).collect(),
             })
             .await
-            .map_err(|s| format!("fetching the bundle's chunks: {}", s.message()))?
+            .map_err(|status| FetchError::ChunksCall { status })?
             .into_inner();
         while let Some(chunk) = stream
             .message()
             .await
-            .map_err(|s| format!("fetching the bundle's chunks: {}", s.message()))?
+            .map_err(|status| FetchError::ChunksCall { status })?
         {
-            let h = ChunkHash::try_from(chunk.hash.as_slice())
-                .map_err(|_| "the coordinator sent a chunk hash of the wrong length")?;
-            assembly.place(&h, &chunk.data).map_err(|e| e.to_string())?;
+            let h = ChunkHash::try_from(chunk.hash.as_slice()).map_err(|_| {
+                FetchError::ChunkHashLength {
+                    length: chunk.hash.len(),
+                }
+            })?;
+            assembly
+                .place(&h, &chunk.data)
+                .map_err(FetchError::Assembly)?;
             fetched_bytes += chunk.data.len() as u64;
             if let Some(cache) = cache {
                 cache.put(&h, &chunk.data)?;
             }
         }
     }
-    let bundle = assembly.finish().map_err(|e| e.to_string())?;
+    let bundle = assembly.finish().map_err(FetchError::Assembly)?;
     if bundle.content_hash().as_slice() != hash {
-        return Err("the bundle received does not match its content hash".into());
+        return Err(FetchError::Mismatch {
+            expected: hash.to_vec(),
+        });
     }
     if let Some(cache) = cache {
         cache.evict(&distinct.iter().copied().collect());

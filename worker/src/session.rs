@@ -20,7 +20,7 @@ use tonic::Code;
 
 use crate::client::Client;
 use crate::events::{Event, Events};
-use crate::scenes::{JobContext, Loader};
+use crate::scenes::{JobContext, LoadError, Loader};
 use crate::summary::Totals;
 
 /// How often a rendering worker tells the coordinator it is alive.
@@ -43,7 +43,40 @@ pub(crate) enum SessionEnd {
     Done,
     Interrupted,
     /// The connection or the coordinator's memory of us was lost: join again.
-    Lost(String),
+    Lost(Lost),
+}
+
+/// Why a session was lost.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum Lost {
+    /// A call to the coordinator failed: the status says why (the coordinator's words).
+    #[error("{}", status.message())]
+    Call { call: Call, status: tonic::Status },
+    /// A task of the session (a call or a load off the loop) panicked or was cancelled.
+    #[error("a {what} task failed: {error}")]
+    Task {
+        what: &'static str,
+        error: tokio::task::JoinError,
+    },
+    /// A job's scene could not be loaded (its batches are given back).
+    #[error(transparent)]
+    Scene(LoadError),
+}
+
+/// The session's calls to the coordinator, for [`Lost::Call`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Call {
+    Lease,
+    Submit,
+    Heartbeat,
+}
+
+/// A leased batch outside its job's film or sample count (or malformed): the coordinator's
+/// mistake; the batch is skipped.
+#[derive(Debug, thiserror::Error)]
+#[error("the coordinator sent an impossible batch {batch:?}")]
+pub(crate) struct ImpossibleBatch {
+    batch: tessera_proto::Batch,
 }
 
 struct BatchResult {
@@ -126,8 +159,8 @@ pub(crate) struct Session {
 const KEEP_UNUSED_JOB: Duration = Duration::from_secs(60);
 
 /// The work a leased batch asks for, if it fits its job's film and sample count.
-fn check_batch(job: &JobContext, b: &tessera_proto::Batch) -> Result<WorkItem, String> {
-    let impossible = || format!("the coordinator sent an impossible batch {b:?}");
+fn check_batch(job: &JobContext, b: &tessera_proto::Batch) -> Result<WorkItem, ImpossibleBatch> {
+    let impossible = || ImpossibleBatch { batch: b.clone() };
     let work = WorkItem::try_from(b).map_err(|_| impossible())?;
     let t = work.tile;
     let fits =
@@ -200,7 +233,9 @@ impl Session {
                 Some(samples)
             }
             Err(e) => {
-                (self.events)(Event::BadBatch { message: e });
+                (self.events)(Event::BadBatch {
+                    message: e.to_string(),
+                });
                 None
             }
         }
@@ -247,7 +282,7 @@ impl Session {
         )> = tokio::task::JoinSet::new();
         // Jobs whose scene is on its way, and the batches leased for them meanwhile (counted in
         // hand: their leases are ours, kept alive by the heartbeats).
-        let mut loading: tokio::task::JoinSet<(String, Result<Arc<JobContext>, String>)> =
+        let mut loading: tokio::task::JoinSet<(String, Result<Arc<JobContext>, LoadError>)> =
             tokio::task::JoinSet::new();
         let mut waiting: HashMap<String, Vec<tessera_proto::Batch>> = HashMap::new();
         let mut beat_at = (Instant::now(), totals.render_seconds);
@@ -339,8 +374,8 @@ impl Session {
                         Ok((what, Err(s))) if s.code() == Code::InvalidArgument => {
                             (self.events)(Event::SubmissionRejected { what, message: s.message().to_string() });
                         }
-                        Ok((_, Err(s))) => return SessionEnd::Lost(s.message().to_string()),
-                        Err(e) => return SessionEnd::Lost(format!("a submission task failed: {e}")),
+                        Ok((_, Err(status))) => return SessionEnd::Lost(Lost::Call { call: Call::Submit, status }),
+                        Err(error) => return SessionEnd::Lost(Lost::Task { what: "submission", error }),
                     }
                 }
                 _ = tokio::time::sleep_until((pending_since + SUBMIT_DELAY).into()), if !pending.is_empty() && submits.len() < MAX_SUBMITS_IN_FLIGHT => {}
@@ -365,8 +400,8 @@ impl Session {
                             round_trip.record(took);
                             reply
                         }
-                        Ok((_, Err(s))) => return SessionEnd::Lost(s.message().to_string()),
-                        Err(e) => return SessionEnd::Lost(format!("a lease task failed: {e}")),
+                        Ok((_, Err(status))) => return SessionEnd::Lost(Lost::Call { call: Call::Lease, status }),
+                        Err(error) => return SessionEnd::Lost(Lost::Task { what: "lease", error }),
                     };
                     if reply.job_done {
                         return SessionEnd::Done;
@@ -402,7 +437,7 @@ impl Session {
                 Some(loaded) = loading.join_next(), if !loading.is_empty() => {
                     let (job_id, loaded) = match loaded {
                         Ok(x) => x,
-                        Err(e) => return SessionEnd::Lost(format!("a scene task failed: {e}")),
+                        Err(error) => return SessionEnd::Lost(Lost::Task { what: "scene", error }),
                     };
                     let held = waiting.remove(&job_id).unwrap_or_default();
                     for b in &held {
@@ -426,9 +461,9 @@ impl Session {
                         Err(e) => {
                             // Its batches cannot be rendered here: leaving gives them back, and
                             // the worker joins again after a pause.
-                            (self.events)(Event::SceneFailed { error: e.clone() });
+                            (self.events)(Event::SceneFailed { error: e.to_string() });
                             self.leave("cannot load a job's scene").await;
-                            return SessionEnd::Lost(e);
+                            return SessionEnd::Lost(Lost::Scene(e));
                         }
                     }
                 }
@@ -440,8 +475,8 @@ impl Session {
                                 return SessionEnd::Done;
                             }
                         }
-                        Ok((_, Err(s))) => return SessionEnd::Lost(s.message().to_string()),
-                        Err(e) => return SessionEnd::Lost(format!("a heartbeat task failed: {e}")),
+                        Ok((_, Err(status))) => return SessionEnd::Lost(Lost::Call { call: Call::Heartbeat, status }),
+                        Err(error) => return SessionEnd::Lost(Lost::Task { what: "heartbeat", error }),
                     }
                 }
                 changed = interrupts.changed() => {
