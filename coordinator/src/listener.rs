@@ -29,8 +29,8 @@ const TLS_HANDSHAKE: u8 = 0x16;
 const REPEAT_EVERY: Duration = Duration::from_secs(60);
 
 /// What a plain-text client on a TLS port reads: the server's HTTP/2 preface (an empty
-/// SETTINGS frame), then GOAWAY (PROTOCOL_ERROR) whose debug data says what to change. The
-/// worker reads the debug data and stops with it.
+/// SETTINGS frame), then GOAWAY with the code [`tessera_proto::GOAWAY_SPEAKS_TLS`], which the
+/// worker recognises (and stops with the fix), and debug data that says what to change.
 pub(crate) const SPEAKS_TLS: &str = "this coordinator speaks TLS: use https:// and --ca";
 
 fn goaway_speaks_tls() -> Vec<u8> {
@@ -40,7 +40,7 @@ fn goaway_speaks_tls() -> Vec<u8> {
     frames.extend_from_slice(&len.to_be_bytes()[1..]);
     frames.extend_from_slice(&[0x7, 0, 0, 0, 0, 0]);
     frames.extend_from_slice(&0u32.to_be_bytes()); // last stream id
-    frames.extend_from_slice(&1u32.to_be_bytes()); // PROTOCOL_ERROR
+    frames.extend_from_slice(&tessera_proto::GOAWAY_SPEAKS_TLS.to_be_bytes());
     frames.extend_from_slice(debug);
     frames
 }

@@ -12,6 +12,11 @@ pub use wire::*;
 /// The protocol version this build speaks. Bump it on any incompatible change of render.proto.
 pub const PROTOCOL_VERSION: u32 = 6;
 
+/// The HTTP/2 GOAWAY error code (INADEQUATE_SECURITY, RFC 9113 §7) a TLS coordinator sends a
+/// client that spoke plain text to it: the worker recognises the mistake by this code rather
+/// than by the GOAWAY's words, and stops with the fix.
+pub const GOAWAY_SPEAKS_TLS: u32 = 0xc;
+
 /// The most bytes a pixel's sums can take in `BatchSums.sums` (see render.proto).
 pub const MAX_SUM_BYTES_PER_PIXEL: usize = tessera_job::sums::MAX_BYTES_PER_PIXEL;
 

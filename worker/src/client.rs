@@ -2,13 +2,17 @@
 //! failed connection is explained by its cause and the fix, and sorted into a set-up mistake
 //! (the worker stops: trying again cannot help) or a passing failure (it tries again).
 
+use std::io;
 use std::time::Duration;
 
+use tessera_proto::GOAWAY_SPEAKS_TLS;
 use tessera_proto::auth::TokenInterceptor;
 use tessera_proto::coordinator_client::CoordinatorClient;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 
+/// How long a connection may take to open.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(3);
 /// The largest message a worker accepts (the scene bundle comes in one).
 const MAX_MESSAGE: usize = 1 << 30;
 
@@ -186,21 +190,58 @@ pub(crate) async fn channel(url: &str, ca: Option<&[u8]>) -> Result<Channel, Con
                 detail: causes(&e),
             })?;
     }
-    endpoint
-        .connect_timeout(Duration::from_secs(3))
+    let connected = endpoint
+        .connect_timeout(CONNECT_TIMEOUT)
         .tcp_nodelay(true)
         // Windows that grow to the link's bandwidth-delay product (the bundle comes this way;
         // the default 64 KiB caps a slow link at 64 KiB a round trip).
         .http2_adaptive_window(true)
         .connect()
-        .await
-        .map_err(|e| explain(url, &causes(&e)))
+        .await;
+    match connected {
+        Ok(channel) => Ok(channel),
+        Err(e) => Err(match classify(url, &e) {
+            ConnectError::Other { .. } if !resolves(url).await => {
+                let name = host_and_name(url).1.to_string();
+                ConnectError::CannotResolve {
+                    name,
+                    url: url.to_string(),
+                }
+            }
+            known => known,
+        }),
+    }
 }
 
-/// A connection failure to `url` as its cause and its fix, from the error's text `causes`
-/// (the chain hyper, rustls and the OS give).
-pub(crate) fn explain(url: &str, causes: &str) -> ConnectError {
-    explain_with(url, causes, "")
+/// What a connection failure comes down to, read off the types in its chain of causes.
+#[derive(Debug)]
+enum Cause {
+    /// rustls did not accept the coordinator's certificate.
+    Certificate(rustls::CertificateError),
+    /// A TLS handshake got something that is not TLS back.
+    PlainPeer,
+    /// The coordinator's GOAWAY [`GOAWAY_SPEAKS_TLS`] to a plain-text client.
+    SpeaksTls,
+    Refused,
+    TimedOut,
+    /// A plain connection closed or answered nonsense at its start (a TLS port, likely).
+    Closed,
+}
+
+/// A connection failure `e` to `url` as its cause and its fix: its chain of causes is read
+/// by type (the OS's error kind, rustls's verdict on the certificate, the coordinator's
+/// GOAWAY code), not by wording, which changes between library versions.
+pub(crate) fn classify(url: &str, e: &(dyn std::error::Error + 'static)) -> ConnectError {
+    let cause = chain(e).find_map(|c| cause_of(url, c));
+    explained(url, cause, causes(e))
+}
+
+/// A failed call's status as a connection failure, if it is one: tonic gives a status a source
+/// only when it made it from a transport error (the coordinator's own answers carry none).
+pub(crate) fn classify_status(url: &str, s: &tonic::Status) -> Option<ConnectError> {
+    let source = std::error::Error::source(s)?;
+    let cause = chain(source).find_map(|c| cause_of(url, c));
+    Some(explained(url, cause, status_causes(s)))
 }
 
 /// The host (and port) of `url`, and the host's name alone.
@@ -214,62 +255,110 @@ fn host_and_name(url: &str) -> (&str, &str) {
     (host, host.rsplit_once(':').map_or(host, |(h, _)| h))
 }
 
-/// [`explain`], also looking in `hidden` (detail not worth showing: the debug form of an
-/// HTTP/2 GOAWAY carries the coordinator's own words).
-pub(crate) fn explain_with(url: &str, causes: &str, hidden: &str) -> ConnectError {
-    let lower = format!("{causes} {hidden}").to_ascii_lowercase();
+/// The error for `cause` (none found: `detail`, the failure's own words).
+fn explained(url: &str, cause: Option<Cause>, detail: String) -> ConnectError {
     let (host, name) = host_and_name(url);
     let (url, host, name) = (url.to_string(), host.to_string(), name.to_string());
-    if lower.contains("invalid peer certificate") {
-        let why = if [
-            "unknownissuer",
-            "unknown issuer",
-            "badsignature",
-            "bad signature",
-        ]
-        .iter()
-        .any(|k| lower.contains(k))
-        {
-            Distrust::UnknownIssuer
-        } else if lower.contains("notvalidforname") || lower.contains("not valid for name") {
-            Distrust::NotValidForName { name }
-        } else if lower.contains("expired") {
-            Distrust::Expired
+    use rustls::CertificateError as C;
+    match cause {
+        Some(Cause::Certificate(c)) => {
+            let why = match c {
+                C::UnknownIssuer | C::BadSignature => Distrust::UnknownIssuer,
+                C::NotValidForName | C::NotValidForNameContext { .. } => {
+                    Distrust::NotValidForName { name }
+                }
+                C::Expired | C::ExpiredContext { .. } => Distrust::Expired,
+                _ => Distrust::Other { detail },
+            };
+            ConnectError::Untrusted { url, why }
+        }
+        Some(Cause::SpeaksTls) => ConnectError::SpeaksTls { host },
+        Some(Cause::PlainPeer) => ConnectError::AnsweredPlain { host },
+        Some(Cause::Refused) => ConnectError::Refused { host },
+        Some(Cause::TimedOut) => ConnectError::TimedOut { host },
+        Some(Cause::Closed) => ConnectError::ClosedAtStart { host, detail },
+        None => ConnectError::Other { url, detail },
+    }
+}
+
+/// Whether the host of `url` resolves (an address literal does). A failed lookup is not told
+/// apart by type in the chain (the OS's error kind is uncategorised), so a failure nothing
+/// else explains is checked by asking the resolver again.
+async fn resolves(url: &str) -> bool {
+    let Ok(uri) = url.parse::<tonic::codegen::http::Uri>() else {
+        return true;
+    };
+    let Some(host) = uri.host().map(|h| h.trim_matches(['[', ']'])) else {
+        return true;
+    };
+    if host.parse::<std::net::IpAddr>().is_ok() {
+        return true;
+    }
+    let port = uri
+        .port_u16()
+        .unwrap_or(if uri.scheme_str() == Some("https") {
+            443
         } else {
-            Distrust::Other {
-                detail: causes.to_string(),
-            }
+            80
+        });
+    // Unanswered within the connect timeout: not a name that does not exist.
+    tokio::time::timeout(CONNECT_TIMEOUT, tokio::net::lookup_host((host, port)))
+        .await
+        .map_or(true, |r| r.is_ok())
+}
+
+/// The causes of a connection failure, outermost first. Unlike [`std::error::Error::source`]
+/// alone, it looks inside an `io::Error` (whose `source()` skips the error it wraps: a
+/// rustls error comes that way) and an h2 error (whose I/O error is not its source).
+fn chain<'a>(
+    e: &'a (dyn std::error::Error + 'static),
+) -> impl Iterator<Item = &'a (dyn std::error::Error + 'static)> {
+    std::iter::successors(Some(e), |e| {
+        if let Some(io) = e.downcast_ref::<io::Error>() {
+            return io
+                .get_ref()
+                .map(|inner| inner as &(dyn std::error::Error + 'static));
+        }
+        if let Some(h2) = e.downcast_ref::<h2::Error>()
+            && let Some(io) = h2.get_io()
+        {
+            return Some(io as &(dyn std::error::Error + 'static));
+        }
+        e.source()
+    })
+}
+
+/// What a cause in a failure's chain says, by its type: the first that says something wins.
+fn cause_of(url: &str, e: &(dyn std::error::Error + 'static)) -> Option<Cause> {
+    if let Some(tls) = e.downcast_ref::<rustls::Error>() {
+        return match tls {
+            rustls::Error::InvalidCertificate(c) => Some(Cause::Certificate(c.clone())),
+            // Not a TLS record: a plain-text server's answer.
+            rustls::Error::InvalidMessage(_) => Some(Cause::PlainPeer),
+            _ => None,
         };
-        return ConnectError::Untrusted { url, why };
     }
-    if lower.contains("this coordinator speaks tls") {
-        return ConnectError::SpeaksTls { host };
+    let plain = url.starts_with("http://");
+    if let Some(h2) = e.downcast_ref::<h2::Error>() {
+        let reason = h2.reason()?;
+        if h2.is_go_away() && h2.is_remote() && reason == h2::Reason::from(GOAWAY_SPEAKS_TLS) {
+            return Some(Cause::SpeaksTls);
+        }
+        // A TLS record read as an HTTP/2 frame: its length is nonsense.
+        if plain && reason == h2::Reason::FRAME_SIZE_ERROR {
+            return Some(Cause::Closed);
+        }
+        return None;
     }
-    if lower.contains("corrupt message") || lower.contains("invalidcontenttype") {
-        return ConnectError::AnsweredPlain { host };
+    if e.is::<tonic::TimeoutExpired>() {
+        return Some(Cause::TimedOut);
     }
-    if lower.contains("dns error") || lower.contains("failed to lookup address") {
-        return ConnectError::CannotResolve { name, url };
-    }
-    if lower.contains("connection refused") {
-        return ConnectError::Refused { host };
-    }
-    if lower.contains("timed out") || lower.contains("deadline") {
-        return ConnectError::TimedOut { host };
-    }
-    if url.starts_with("http://")
-        && (lower.contains("broken pipe")
-            || lower.contains("frame with invalid size")
-            || lower.contains("connection reset"))
-    {
-        return ConnectError::ClosedAtStart {
-            host,
-            detail: causes.to_string(),
-        };
-    }
-    ConnectError::Other {
-        url,
-        detail: causes.to_string(),
+    let io = e.downcast_ref::<io::Error>()?;
+    match io.kind() {
+        io::ErrorKind::ConnectionRefused => Some(Cause::Refused),
+        io::ErrorKind::TimedOut => Some(Cause::TimedOut),
+        io::ErrorKind::BrokenPipe | io::ErrorKind::ConnectionReset if plain => Some(Cause::Closed),
+        _ => None,
     }
 }
 
@@ -335,45 +424,156 @@ mod tests {
         ));
     }
 
+    use rustls::CertificateError as C;
+
+    /// A TLS failure as it reaches the worker: rustls's error in an `io::Error`, in tonic's
+    /// connection error.
+    fn tls_failure(e: rustls::Error) -> tonic::ConnectError {
+        tonic::ConnectError(Box::new(io::Error::new(io::ErrorKind::InvalidData, e)))
+    }
+
     #[test]
-    fn failures_are_explained_and_sorted() {
+    fn certificate_verdicts_are_read_by_type() {
         let url = "https://farm:7878";
-        let setup = |text: &str| {
-            let e = explain(url, text);
-            assert!(e.is_setup(), "{text}: passing: {e}");
-            e.to_string()
+        let why = |c: C| match classify(url, &tls_failure(rustls::Error::InvalidCertificate(c))) {
+            e @ ConnectError::Untrusted { .. } if e.is_setup() => {
+                let ConnectError::Untrusted { why, .. } = e else {
+                    unreachable!()
+                };
+                why
+            }
+            other => panic!("{other:?}"),
         };
-        let passing = |u: &str, text: &str| {
-            let e = explain(u, text);
-            assert!(!e.is_setup(), "{text}: set-up: {e}");
-            e.to_string()
+        assert_eq!(why(C::UnknownIssuer), Distrust::UnknownIssuer);
+        assert_eq!(why(C::BadSignature), Distrust::UnknownIssuer);
+        assert_eq!(
+            why(C::NotValidForName),
+            Distrust::NotValidForName {
+                name: "farm".into()
+            }
+        );
+        assert_eq!(why(C::Expired), Distrust::Expired);
+        assert!(
+            matches!(why(C::Revoked), Distrust::Other { detail } if detail.contains("invalid peer certificate: Revoked")),
+        );
+        let plain = classify(
+            url,
+            &tls_failure(rustls::Error::InvalidMessage(
+                rustls::InvalidMessage::InvalidContentType,
+            )),
+        );
+        assert!(
+            matches!(&plain, ConnectError::AnsweredPlain { host } if host == "farm:7878"),
+            "{plain:?}"
+        );
+        // The words alone are not a certificate problem.
+        let words = io::Error::other("invalid peer certificate: UnknownIssuer");
+        assert!(matches!(
+            classify(url, &tonic::ConnectError(Box::new(words))),
+            ConnectError::Other { .. }
+        ));
+    }
+
+    #[test]
+    fn io_errors_are_sorted_by_kind() {
+        let io = |url: &str, kind: io::ErrorKind| {
+            classify(url, &tonic::ConnectError(Box::new(io::Error::from(kind))))
         };
-        assert!(setup("transport error: invalid peer certificate: UnknownIssuer").contains("--ca"));
+        let (plain, tls) = ("http://farm:7878", "https://farm:7878");
+        assert!(matches!(
+            io(plain, io::ErrorKind::TimedOut),
+            ConnectError::TimedOut { .. }
+        ));
+        assert!(matches!(
+            classify(plain, &tonic::TimeoutExpired(())),
+            ConnectError::TimedOut { .. }
+        ));
+        // Closed at its start: a plain connection to a TLS port, likely; not so for TLS.
+        let reset = io(plain, io::ErrorKind::ConnectionReset);
         assert!(
-            setup("transport error: invalid peer certificate: NotValidForName")
-                .contains("the name farm")
+            matches!(&reset, ConnectError::ClosedAtStart { host, .. } if host == "farm:7878"),
+            "{reset:?}"
         );
+        assert!(!reset.is_setup());
+        assert!(matches!(
+            io(plain, io::ErrorKind::BrokenPipe),
+            ConnectError::ClosedAtStart { .. }
+        ));
+        assert!(matches!(
+            io(tls, io::ErrorKind::ConnectionReset),
+            ConnectError::Other { .. }
+        ));
+        // The coordinator's own answers are no transport failure.
+        assert!(classify_status(plain, &tonic::Status::internal("no")).is_none());
+    }
+
+    #[tokio::test]
+    async fn a_closed_port_is_refused_and_an_unknown_name_unresolved() {
+        let port = {
+            let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+            listener.local_addr().unwrap().port()
+        };
+        let url = format!("http://127.0.0.1:{port}");
+        let refused = channel(&url, None).await.unwrap_err();
         assert!(
-            setup("transport error: received corrupt message of type InvalidContentType")
-                .contains("plain text")
+            matches!(&refused, ConnectError::Refused { host } if *host == url[7..]),
+            "{refused:?}"
         );
+        assert!(!refused.is_setup());
+        // `.invalid` never resolves (RFC 6761).
+        let unknown = channel("http://no-such-host.invalid:7878", None)
+            .await
+            .unwrap_err();
         assert!(
-            passing(
-                url,
-                "transport error: dns error: failed to lookup address information"
-            )
-            .contains("cannot resolve the host name farm")
+            matches!(&unknown, ConnectError::CannotResolve { name, .. } if name == "no-such-host.invalid"),
+            "{unknown:?}"
         );
+    }
+
+    /// What a plain-text client reads from a server that refuses it with GOAWAY `code`: an
+    /// empty SETTINGS frame, then the GOAWAY (no debug data: the code alone must tell).
+    fn goaway(code: u32) -> Vec<u8> {
+        let mut frames = vec![0, 0, 0, 0x4, 0, 0, 0, 0, 0];
+        frames.extend_from_slice(&[0, 0, 8, 0x7, 0, 0, 0, 0, 0]);
+        frames.extend_from_slice(&0u32.to_be_bytes());
+        frames.extend_from_slice(&code.to_be_bytes());
+        frames
+    }
+
+    /// The failure of a worker's first call to a server that answers it with `reply`.
+    async fn first_call_failure(reply: Vec<u8>) -> ConnectError {
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let url = format!("http://{}", listener.local_addr().unwrap());
+        tokio::spawn(async move {
+            let (mut stream, _) = listener.accept().await.unwrap();
+            stream.write_all(&reply).await.unwrap();
+            let mut sink = [0u8; 4096];
+            while matches!(stream.read(&mut sink).await, Ok(n) if n > 0) {}
+        });
+        let token = TokenInterceptor::new(None).unwrap();
+        match connect(&url, &token, None).await {
+            Err(e) => e,
+            Ok(mut client) => {
+                let s = client
+                    .join(tessera_proto::JoinRequest::default())
+                    .await
+                    .unwrap_err();
+                classify_status(&url, &s)
+                    .unwrap_or_else(|| panic!("not a transport failure: {s:?}"))
+            }
+        }
+    }
+
+    #[tokio::test]
+    async fn the_coordinators_goaway_code_says_it_speaks_tls() {
+        let speaks_tls = first_call_failure(goaway(GOAWAY_SPEAKS_TLS)).await;
         assert!(
-            passing(url, "tcp connect error: Connection refused (os error 111)")
-                .contains("nothing listens at farm:7878")
+            matches!(&speaks_tls, ConnectError::SpeaksTls { .. }) && speaks_tls.is_setup(),
+            "{speaks_tls:?}"
         );
-        assert!(
-            passing(
-                "http://farm:7878",
-                "connection error: stream closed because of a broken pipe"
-            )
-            .contains("write https://")
-        );
+        // Another server's GOAWAY is not taken for it.
+        let other = first_call_failure(goaway(1)).await;
+        assert!(matches!(&other, ConnectError::Other { .. }), "{other:?}");
     }
 }

@@ -30,7 +30,7 @@ use tonic::Code;
 
 use crate::backoff::Backoff;
 pub use crate::client::{ConnectError, Distrust, UrlError};
-use crate::client::{connect, explain_with};
+use crate::client::{classify_status, connect};
 
 /// Why a join failed.
 #[derive(Debug, thiserror::Error)]
@@ -134,16 +134,11 @@ pub async fn run(
                 })
                 .await
                 .map_err(|s| {
-                    if matches!(s.code(), Code::FailedPrecondition | Code::Unauthenticated) {
+                    // A transport failure at the first call of a connection (a GOAWAY).
+                    if let Some(failure) = classify_status(&config.coordinator, &s) {
+                        JoinFailure::Connect(failure)
+                    } else if matches!(s.code(), Code::FailedPrecondition | Code::Unauthenticated) {
                         JoinFailure::Refused(s)
-                    } else if s.code() == Code::Unknown || s.code() == Code::Internal {
-                        // A transport failure at the first call of a connection.
-                        explain_with(
-                            &config.coordinator,
-                            &client::status_causes(&s),
-                            &format!("{s:?}"),
-                        )
-                        .into()
                     } else {
                         JoinFailure::Call(s)
                     }
