@@ -16,6 +16,7 @@ use tessera_proto::{
 };
 use tessera_render::render::render_tile;
 use tokio::sync::{mpsc, watch};
+use tokio::task::{JoinError, JoinSet};
 use tonic::Code;
 
 use crate::client::Client;
@@ -39,6 +40,7 @@ const MOST_AHEAD: Duration = Duration::from_secs(20);
 const SUBMIT_DELAY: Duration = Duration::from_millis(100);
 
 /// How a session with one coordinator ended.
+#[derive(Debug)]
 pub(crate) enum SessionEnd {
     Done,
     Interrupted,
@@ -213,17 +215,13 @@ impl Session {
         });
     }
 
-    /// Render `batch` if its job is loaded (returns its samples), else keep it for when it is.
+    /// Render `batch` if its job is loaded and it fits the job (returns its samples).
     fn start_batch(
         &mut self,
         batch: tessera_proto::Batch,
-        waiting: &mut HashMap<String, Vec<tessera_proto::Batch>>,
         tx: &mpsc::UnboundedSender<BatchResult>,
     ) -> Option<u64> {
-        let Some((job, used)) = self.jobs.get_mut(&batch.job_id) else {
-            waiting.entry(batch.job_id.clone()).or_default().push(batch);
-            return None;
-        };
+        let (job, used) = self.jobs.get_mut(&batch.job_id)?;
         *used = Instant::now();
         let job = job.clone();
         match check_batch(&job, &batch) {
@@ -251,247 +249,514 @@ impl Session {
             .await;
     }
 
+    /// Lease, render, heartbeat and submit until the job is done, the worker is interrupted or
+    /// the connection is lost. Each turn of the loop starts the calls that are due (off the
+    /// loop: a slow link must stall neither rendering nor the other calls), then waits for one
+    /// event, which an arm of [`Session::turn`] handles.
     pub(crate) async fn run(
         mut self,
         interrupts: &mut watch::Receiver<u32>,
         totals: &mut Totals,
     ) -> SessionEnd {
-        let (tx, mut rx) = mpsc::unbounded_channel::<BatchResult>();
-        let mut in_flight: usize = 0;
-        let mut in_flight_samples: u64 = 0;
-        let mut throughput = Throughput {
-            per_thread: 0.0,
-            threads: self.threads,
+        let mut state = State::new(self.threads, totals.render_seconds);
+        let mut tasks = Tasks::new();
+        let exit = loop {
+            if let Some(exit) = self.turn(&mut state, &mut tasks, interrupts, totals).await {
+                break exit;
+            }
         };
-        let mut finishing = false;
-        let mut next_lease = Instant::now();
-        let mut submits: tokio::task::JoinSet<(String, Result<bool, tonic::Status>)> =
-            tokio::task::JoinSet::new();
-        // Finished batches not yet sent, and when the first of them finished.
-        let mut pending: Vec<BatchSums> = Vec::new();
-        let mut pending_since = Instant::now();
-        let mut heartbeat = tokio::time::interval(HEARTBEAT);
-        heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        let mut round_trip = RoundTrip::default();
-        // The heartbeat in flight (one at a time, off the loop: a slow link must not stall it).
-        let mut beats: tokio::task::JoinSet<(Duration, Result<bool, tonic::Status>)> =
-            tokio::task::JoinSet::new();
-        let mut leasing: tokio::task::JoinSet<(
-            Duration,
-            Result<tessera_proto::LeaseReply, tonic::Status>,
-        )> = tokio::task::JoinSet::new();
-        // Jobs whose scene is on its way, and the batches leased for them meanwhile (counted in
-        // hand: their leases are ours, kept alive by the heartbeats).
-        let mut loading: tokio::task::JoinSet<(String, Result<Arc<JobContext>, LoadError>)> =
-            tokio::task::JoinSet::new();
-        let mut waiting: HashMap<String, Vec<tessera_proto::Batch>> = HashMap::new();
-        let mut beat_at = (Instant::now(), totals.render_seconds);
-        loop {
-            // Keep work in hand beyond what is rendering: enough to cover the round trip.
-            let want_more = if throughput.rate() > 0.0 {
-                (in_flight_samples as f64) < throughput.rate() * round_trip.ahead().as_secs_f64()
-            } else {
-                in_flight < self.threads
-            };
-            // Lease off the loop too (one call at a time): on a slow link, results must keep
-            // flowing out while the next work is on its way in.
-            if !finishing && want_more && leasing.is_empty() && Instant::now() >= next_lease {
-                let request = LeaseRequest {
-                    worker_id: self.worker_id.clone(),
-                    samples_per_second: throughput.rate(),
-                    batches_in_hand: in_flight as u32,
-                };
-                let mut client = self.client.clone();
-                leasing.spawn(async move {
-                    let (took, reply) = timed(client.lease(request)).await;
-                    (took, reply.map(|r| r.into_inner()))
-                });
+        if let Some(reason) = exit.leave {
+            self.leave(reason).await;
+        }
+        exit.end
+    }
+
+    /// One turn of [`Session::run`]'s loop: start what is due, then handle one event.
+    async fn turn(
+        &mut self,
+        state: &mut State,
+        tasks: &mut Tasks,
+        interrupts: &mut watch::Receiver<u32>,
+        totals: &mut Totals,
+    ) -> Option<Exit> {
+        self.start_calls(state, tasks);
+        if state.drained(tasks.submits.is_empty()) {
+            return Some(Exit::leaving(
+                "interrupted; finished the batches in hand",
+                SessionEnd::Interrupted,
+            ));
+        }
+        let events = self.events.clone();
+        let wait_for_lease = tokio::time::sleep_until(state.next_lease.into());
+        let submit_at = (state.pending_since + SUBMIT_DELAY).into();
+        tokio::select! {
+            Some(result) = tasks.rx.recv() => state.rendered(result, totals, &events),
+            Some(joined) = tasks.submits.join_next(), if !tasks.submits.is_empty() => {
+                submitted(joined, &events)
             }
-            let send_now = !pending.is_empty()
-                && (in_flight == 0
-                    || pending.len() >= MAX_BATCHES_PER_SUBMIT
-                    || pending.iter().map(|b| b.sums.len()).sum::<usize>() >= SUBMIT_BYTES_TARGET
-                    || pending_since.elapsed() >= SUBMIT_DELAY);
-            if send_now && submits.len() < MAX_SUBMITS_IN_FLIGHT {
-                let batches = std::mem::take(&mut pending);
-                let what = describe(&batches);
-                let request = SubmitRequest {
-                    worker_id: self.worker_id.clone(),
-                    batches,
-                };
-                // Submit without waiting: the coordinator acknowledges only once the batches
-                // are durable, and rendering and leasing must not wait for its disk.
-                let mut client = self.client.clone();
-                submits.spawn(async move {
-                    (
-                        what,
-                        client.submit(request).await.map(|r| r.get_ref().job_done),
-                    )
-                });
-            }
-            if finishing && in_flight == 0 && submits.is_empty() && pending.is_empty() {
-                self.leave("interrupted; finished the batches in hand")
-                    .await;
-                return SessionEnd::Interrupted;
-            }
-            let wait_for_lease = tokio::time::sleep_until(next_lease.into());
-            tokio::select! {
-                Some(result) = rx.recv() => {
-                    in_flight -= 1;
-                    in_flight_samples -= result.samples;
-                    // About to idle, the coordinator may have backups for us now: an empty
-                    // reply's wait ends when a thread runs out of work.
-                    if in_flight <= self.threads {
-                        next_lease = next_lease.min(Instant::now());
-                    }
-                    let (sums, stats) = match result.sums {
-                        Ok(x) => x,
-                        Err(panic) => {
-                            (self.events)(Event::Panicked { tile: result.work.id.tile, pass: result.work.id.pass, message: panic });
-                            self.leave("a render panicked").await;
-                            return SessionEnd::Interrupted;
-                        }
+            _ = tokio::time::sleep_until(submit_at), if state.submit_wait(tasks.submits.len()) => None,
+            _ = tasks.heartbeat.tick() => {
+                if tasks.beats.is_empty() {
+                    let request = HeartbeatRequest {
+                        worker_id: self.worker_id.clone(),
+                        busy: state.busy_since_beat(totals.render_seconds),
                     };
-                    throughput.record(result.samples, result.seconds);
-                    totals.batches += 1;
-                    totals.samples += result.samples;
-                    totals.render_seconds += result.seconds;
-                    if pending.is_empty() {
-                        pending_since = Instant::now();
-                    }
-                    pending.push(BatchSums {
-                        job_id: result.job_id,
-                        tile: result.work.id.tile,
-                        pass: result.work.id.pass,
-                        sums,
-                        stats: Some((&stats).into()),
+                    let mut client = self.client.clone();
+                    tasks.beats.spawn(async move {
+                        let (took, reply) = timed(client.heartbeat(request)).await;
+                        (took, reply.map(|r| r.get_ref().job_done))
                     });
                 }
-                Some(joined) = submits.join_next(), if !submits.is_empty() => {
-                    match joined {
-                        Ok((_, Ok(true))) => return SessionEnd::Done,
-                        Ok((_, Ok(false))) => {}
-                        Ok((what, Err(s))) if s.code() == Code::InvalidArgument => {
-                            (self.events)(Event::SubmissionRejected { what, message: s.message().to_string() });
+                None
+            }
+            Some(leased) = tasks.leasing.join_next(), if !tasks.leasing.is_empty() => {
+                match state.leased(leased) {
+                    Ok(batches) => {
+                        for b in batches {
+                            self.dispatch(b, state, tasks);
                         }
-                        Ok((_, Err(status))) => return SessionEnd::Lost(Lost::Call { call: Call::Submit, status }),
-                        Err(error) => return SessionEnd::Lost(Lost::Task { what: "submission", error }),
+                        None
                     }
+                    Err(exit) => Some(exit),
                 }
-                _ = tokio::time::sleep_until((pending_since + SUBMIT_DELAY).into()), if !pending.is_empty() && submits.len() < MAX_SUBMITS_IN_FLIGHT => {}
-                _ = heartbeat.tick() => {
-                    if beats.is_empty() {
-                        let mut client = self.client.clone();
-                        // The render threads' share of time spent rendering since the last beat.
-                        let (at, rendered) = beat_at;
-                        let wall = at.elapsed().as_secs_f64() * self.threads as f64;
-                        let busy = if wall > 0.0 { (totals.render_seconds - rendered) / wall } else { 0.0 };
-                        beat_at = (Instant::now(), totals.render_seconds);
-                        let request = HeartbeatRequest { worker_id: self.worker_id.clone(), busy };
-                        beats.spawn(async move {
-                            let (took, reply) = timed(client.heartbeat(request)).await;
-                            (took, reply.map(|r| r.get_ref().job_done))
-                        });
-                    }
+            }
+            Some(loaded) = tasks.loading.join_next(), if !tasks.loading.is_empty() => {
+                self.loaded(loaded, state, tasks)
+            }
+            Some(beat) = tasks.beats.join_next(), if !tasks.beats.is_empty() => state.beaten(beat),
+            changed = interrupts.changed() => {
+                let count = if changed.is_ok() { *interrupts.borrow() } else { 2 };
+                state.interrupted(count, &events)
+            }
+            _ = wait_for_lease, if !state.finishing && Instant::now() < state.next_lease => None,
+        }
+    }
+
+    /// Start the lease and the submission that are due, each off the loop.
+    fn start_calls(&self, state: &mut State, tasks: &mut Tasks) {
+        // One lease call at a time: on a slow link, results must keep flowing out while the
+        // next work is on its way in.
+        if tasks.leasing.is_empty() && state.lease_due(Instant::now()) {
+            let request = LeaseRequest {
+                worker_id: self.worker_id.clone(),
+                samples_per_second: state.throughput.rate(),
+                batches_in_hand: state.in_flight as u32,
+            };
+            let mut client = self.client.clone();
+            tasks.leasing.spawn(async move {
+                let (took, reply) = timed(client.lease(request)).await;
+                (took, reply.map(|r| r.into_inner()))
+            });
+        }
+        if let Some(batches) = state.take_submission(tasks.submits.len()) {
+            let what = describe(&batches);
+            let request = SubmitRequest {
+                worker_id: self.worker_id.clone(),
+                batches,
+            };
+            // Submit without waiting: the coordinator acknowledges only once the batches are
+            // durable, and rendering and leasing must not wait for its disk.
+            let mut client = self.client.clone();
+            tasks.submits.spawn(async move {
+                (
+                    what,
+                    client.submit(request).await.map(|r| r.get_ref().job_done),
+                )
+            });
+        }
+    }
+
+    /// Render a leased batch if its job is loaded, else hold it until its job is (loading the
+    /// job when it is the first batch held for it).
+    fn dispatch(&mut self, batch: tessera_proto::Batch, state: &mut State, tasks: &mut Tasks) {
+        if self.jobs.contains_key(&batch.job_id) {
+            if let Some(samples) = self.start_batch(batch, &tasks.tx) {
+                state.started(samples);
+            }
+            return;
+        }
+        if let Some(job_id) = state.hold(batch) {
+            let loader = self.loader.clone();
+            let (client, worker) = (self.client.clone(), self.worker_id.clone());
+            tasks.loading.spawn(async move {
+                let loaded = loader.load(client, worker, job_id.clone()).await;
+                (job_id, loaded)
+            });
+        }
+    }
+
+    /// A job's context has loaded (or failed to): render the batches held for it.
+    fn loaded(
+        &mut self,
+        loaded: Result<(String, Result<Arc<JobContext>, LoadError>), JoinError>,
+        state: &mut State,
+        tasks: &mut Tasks,
+    ) -> Option<Exit> {
+        let (job_id, loaded) = match loaded {
+            Ok(x) => x,
+            Err(error) => {
+                return Some(Exit::lost(Lost::Task {
+                    what: "scene",
+                    error,
+                }));
+            }
+        };
+        let held = state.release(&job_id);
+        match loaded {
+            Ok(job) => {
+                // Jobs unused for a while go (and their scenes with them, once no job holds
+                // them).
+                self.jobs
+                    .retain(|_, (_, used)| used.elapsed() < KEEP_UNUSED_JOB);
+                self.jobs.insert(job_id, (job, Instant::now()));
+                for b in held {
+                    self.dispatch(b, state, tasks);
                 }
-                Some(leased) = leasing.join_next(), if !leasing.is_empty() => {
-                    let reply = match leased {
-                        Ok((took, Ok(reply))) => {
-                            round_trip.record(took);
-                            reply
-                        }
-                        Ok((_, Err(status))) => return SessionEnd::Lost(Lost::Call { call: Call::Lease, status }),
-                        Err(error) => return SessionEnd::Lost(Lost::Task { what: "lease", error }),
-                    };
-                    if reply.job_done {
-                        return SessionEnd::Done;
-                    }
-                    if reply.batches.is_empty() {
-                        next_lease = Instant::now()
-                            + Duration::from_millis(reply.retry_after_ms.max(10) as u64);
-                    }
-                    // Interrupted meanwhile: these are not rendered (leaving gives them back).
-                    let batches = if finishing { Vec::new() } else { reply.batches };
-                    for b in batches {
-                        let job_id = b.job_id.clone();
-                        let fresh = !self.jobs.contains_key(&job_id) && !waiting.contains_key(&job_id);
-                        let samples = b.sample_end.saturating_sub(b.sample_begin) as u64
-                            * b.width as u64 * b.height as u64;
-                        if let Some(s) = self.start_batch(b, &mut waiting, &tx) {
-                            in_flight += 1;
-                            in_flight_samples += s;
-                        } else if waiting.contains_key(&job_id) {
-                            in_flight += 1;
-                            in_flight_samples += samples;
-                            if fresh {
-                                let loader = self.loader.clone();
-                                let (client, worker) = (self.client.clone(), self.worker_id.clone());
-                                loading.spawn(async move {
-                                    let loaded = loader.load(client, worker, job_id.clone()).await;
-                                    (job_id, loaded)
-                                });
-                            }
-                        }
-                    }
-                }
-                Some(loaded) = loading.join_next(), if !loading.is_empty() => {
-                    let (job_id, loaded) = match loaded {
-                        Ok(x) => x,
-                        Err(error) => return SessionEnd::Lost(Lost::Task { what: "scene", error }),
-                    };
-                    let held = waiting.remove(&job_id).unwrap_or_default();
-                    for b in &held {
-                        in_flight -= 1;
-                        in_flight_samples -= b.sample_end.saturating_sub(b.sample_begin) as u64
-                            * b.width as u64 * b.height as u64;
-                    }
-                    match loaded {
-                        Ok(job) => {
-                            // Jobs unused for a while go (and their scenes with them, once no
-                            // job holds them).
-                            self.jobs.retain(|_, (_, used)| used.elapsed() < KEEP_UNUSED_JOB);
-                            self.jobs.insert(job_id, (job, Instant::now()));
-                            for b in held {
-                                if let Some(s) = self.start_batch(b, &mut waiting, &tx) {
-                                    in_flight += 1;
-                                    in_flight_samples += s;
-                                }
-                            }
-                        }
-                        Err(e) => {
-                            // Its batches cannot be rendered here: leaving gives them back, and
-                            // the worker joins again after a pause.
-                            (self.events)(Event::SceneFailed { error: e.to_string() });
-                            self.leave("cannot load a job's scene").await;
-                            return SessionEnd::Lost(Lost::Scene(e));
-                        }
-                    }
-                }
-                Some(beat) = beats.join_next(), if !beats.is_empty() => {
-                    match beat {
-                        Ok((took, Ok(done))) => {
-                            round_trip.record(took);
-                            if done {
-                                return SessionEnd::Done;
-                            }
-                        }
-                        Ok((_, Err(status))) => return SessionEnd::Lost(Lost::Call { call: Call::Heartbeat, status }),
-                        Err(error) => return SessionEnd::Lost(Lost::Task { what: "heartbeat", error }),
-                    }
-                }
-                changed = interrupts.changed() => {
-                    let count = if changed.is_ok() { *interrupts.borrow() } else { 2 };
-                    if count >= 2 || in_flight == 0 {
-                        (self.events)(Event::Interrupted { in_hand: in_flight, abandoning: true });
-                        self.leave("interrupted; abandoned the batches in hand").await;
-                        return SessionEnd::Interrupted;
-                    }
-                    (self.events)(Event::Interrupted { in_hand: in_flight, abandoning: false });
-                    finishing = true;
-                }
-                _ = wait_for_lease, if !finishing && Instant::now() < next_lease => {}
+                None
+            }
+            Err(e) => {
+                // Its batches cannot be rendered here: leaving gives them back, and the worker
+                // joins again after a pause.
+                (self.events)(Event::SceneFailed {
+                    error: e.to_string(),
+                });
+                Some(Exit {
+                    leave: Some("cannot load a job's scene"),
+                    end: SessionEnd::Lost(Lost::Scene(e)),
+                })
             }
         }
+    }
+}
+
+/// How an arm of the session's loop ends the session: what to tell the coordinator on
+/// leaving (if it is told), and the end.
+#[derive(Debug)]
+struct Exit {
+    leave: Option<&'static str>,
+    end: SessionEnd,
+}
+
+impl Exit {
+    fn done() -> Exit {
+        Exit {
+            leave: None,
+            end: SessionEnd::Done,
+        }
+    }
+
+    fn lost(lost: Lost) -> Exit {
+        Exit {
+            leave: None,
+            end: SessionEnd::Lost(lost),
+        }
+    }
+
+    fn leaving(reason: &'static str, end: SessionEnd) -> Exit {
+        Exit {
+            leave: Some(reason),
+            end,
+        }
+    }
+}
+
+/// The calls and renders in flight off the session's loop.
+struct Tasks {
+    tx: mpsc::UnboundedSender<BatchResult>,
+    rx: mpsc::UnboundedReceiver<BatchResult>,
+    submits: JoinSet<(String, Result<bool, tonic::Status>)>,
+    /// The heartbeat in flight (one at a time, off the loop: a slow link must not stall it).
+    beats: JoinSet<(Duration, Result<bool, tonic::Status>)>,
+    heartbeat: tokio::time::Interval,
+    leasing: JoinSet<(Duration, Result<tessera_proto::LeaseReply, tonic::Status>)>,
+    /// Jobs whose context is on its way.
+    loading: JoinSet<(String, Result<Arc<JobContext>, LoadError>)>,
+}
+
+impl Tasks {
+    fn new() -> Tasks {
+        let (tx, rx) = mpsc::unbounded_channel();
+        let mut heartbeat = tokio::time::interval(HEARTBEAT);
+        heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        Tasks {
+            tx,
+            rx,
+            submits: JoinSet::new(),
+            beats: JoinSet::new(),
+            heartbeat,
+            leasing: JoinSet::new(),
+            loading: JoinSet::new(),
+        }
+    }
+}
+
+/// The samples a batch asks for (whether or not it fits its job).
+fn batch_samples(b: &tessera_proto::Batch) -> u64 {
+    b.sample_end.saturating_sub(b.sample_begin) as u64 * b.width as u64 * b.height as u64
+}
+
+/// A submission's outcome: the job is done, a rejected submission (named in the log; the
+/// session goes on), or the connection lost.
+fn submitted(
+    joined: Result<(String, Result<bool, tonic::Status>), JoinError>,
+    events: &Events,
+) -> Option<Exit> {
+    match joined {
+        Ok((_, Ok(true))) => Some(Exit::done()),
+        Ok((_, Ok(false))) => None,
+        Ok((what, Err(s))) if s.code() == Code::InvalidArgument => {
+            events(Event::SubmissionRejected {
+                what,
+                message: s.message().to_string(),
+            });
+            None
+        }
+        Ok((_, Err(status))) => Some(Exit::lost(Lost::Call {
+            call: Call::Submit,
+            status,
+        })),
+        Err(error) => Some(Exit::lost(Lost::Task {
+            what: "submission",
+            error,
+        })),
+    }
+}
+
+/// A session's bookkeeping between the events of its loop, apart from the network and the
+/// render threads: what is in hand, what waits to be sent, when to lease next.
+struct State {
+    threads: usize,
+    /// Batches rendering or held for their job's scene (their leases are ours, kept alive by
+    /// the heartbeats), and their samples.
+    in_flight: usize,
+    in_flight_samples: u64,
+    throughput: Throughput,
+    round_trip: RoundTrip,
+    /// Interrupted once: finish the batches in hand, lease no more.
+    finishing: bool,
+    /// No lease before this (the coordinator had nothing and said when to ask again).
+    next_lease: Instant,
+    /// Finished batches not yet sent, and when the first of them finished.
+    pending: Vec<BatchSums>,
+    pending_since: Instant,
+    /// Batches leased for jobs whose scene is on its way, by job id.
+    waiting: HashMap<String, Vec<tessera_proto::Batch>>,
+    /// When the last heartbeat was sent, and the render seconds then.
+    beat_at: (Instant, f64),
+}
+
+impl State {
+    fn new(threads: usize, render_seconds: f64) -> State {
+        State {
+            threads,
+            in_flight: 0,
+            in_flight_samples: 0,
+            throughput: Throughput {
+                per_thread: 0.0,
+                threads,
+            },
+            round_trip: RoundTrip::default(),
+            finishing: false,
+            next_lease: Instant::now(),
+            pending: Vec::new(),
+            pending_since: Instant::now(),
+            waiting: HashMap::new(),
+            beat_at: (Instant::now(), render_seconds),
+        }
+    }
+
+    /// Whether to lease now: not finishing, no sooner than the coordinator asked, and short of
+    /// work in hand beyond what is rendering (enough to cover the round trip; before any batch
+    /// has been timed, a batch a thread).
+    fn lease_due(&self, now: Instant) -> bool {
+        let rate = self.throughput.rate();
+        let want_more = if rate > 0.0 {
+            (self.in_flight_samples as f64) < rate * self.round_trip.ahead().as_secs_f64()
+        } else {
+            self.in_flight < self.threads
+        };
+        !self.finishing && want_more && now >= self.next_lease
+    }
+
+    /// The finished batches to submit now, if a call is free (`submitting` are in flight):
+    /// at once when nothing is rendering or a call's worth is here, else once the first has
+    /// waited [`SUBMIT_DELAY`] for company.
+    fn take_submission(&mut self, submitting: usize) -> Option<Vec<BatchSums>> {
+        let send_now = !self.pending.is_empty()
+            && (self.in_flight == 0
+                || self.pending.len() >= MAX_BATCHES_PER_SUBMIT
+                || self.pending.iter().map(|b| b.sums.len()).sum::<usize>() >= SUBMIT_BYTES_TARGET
+                || self.pending_since.elapsed() >= SUBMIT_DELAY);
+        (send_now && submitting < MAX_SUBMITS_IN_FLIGHT).then(|| std::mem::take(&mut self.pending))
+    }
+
+    /// Whether the loop waits for the pending batches' [`SUBMIT_DELAY`] to pass.
+    fn submit_wait(&self, submitting: usize) -> bool {
+        !self.pending.is_empty() && submitting < MAX_SUBMITS_IN_FLIGHT
+    }
+
+    /// Interrupted, and everything in hand is rendered and acknowledged.
+    fn drained(&self, no_submits: bool) -> bool {
+        self.finishing && self.in_flight == 0 && no_submits && self.pending.is_empty()
+    }
+
+    /// A batch of `samples` started rendering.
+    fn started(&mut self, samples: u64) {
+        self.in_flight += 1;
+        self.in_flight_samples += samples;
+    }
+
+    /// Hold `batch` until its job is loaded; returns its job id if it is the first held for
+    /// it (the job is to be loaded).
+    fn hold(&mut self, batch: tessera_proto::Batch) -> Option<String> {
+        self.in_flight += 1;
+        self.in_flight_samples += batch_samples(&batch);
+        let job_id = batch.job_id.clone();
+        let held = self.waiting.entry(job_id.clone()).or_default();
+        held.push(batch);
+        (held.len() == 1).then_some(job_id)
+    }
+
+    /// The batches held for `job_id`, no longer counted in hand.
+    fn release(&mut self, job_id: &str) -> Vec<tessera_proto::Batch> {
+        let held = self.waiting.remove(job_id).unwrap_or_default();
+        for b in &held {
+            self.in_flight -= 1;
+            self.in_flight_samples -= batch_samples(b);
+        }
+        held
+    }
+
+    /// A batch finished rendering: its sums wait to be submitted (a panic ends the session).
+    fn rendered(
+        &mut self,
+        result: BatchResult,
+        totals: &mut Totals,
+        events: &Events,
+    ) -> Option<Exit> {
+        self.in_flight -= 1;
+        self.in_flight_samples -= result.samples;
+        // About to idle, the coordinator may have backups for us now: an empty reply's wait
+        // ends when a thread runs out of work.
+        if self.in_flight <= self.threads {
+            self.next_lease = self.next_lease.min(Instant::now());
+        }
+        let (sums, stats) = match result.sums {
+            Ok(x) => x,
+            Err(panic) => {
+                events(Event::Panicked {
+                    tile: result.work.id.tile,
+                    pass: result.work.id.pass,
+                    message: panic,
+                });
+                return Some(Exit::leaving("a render panicked", SessionEnd::Interrupted));
+            }
+        };
+        self.throughput.record(result.samples, result.seconds);
+        totals.batches += 1;
+        totals.samples += result.samples;
+        totals.render_seconds += result.seconds;
+        if self.pending.is_empty() {
+            self.pending_since = Instant::now();
+        }
+        self.pending.push(BatchSums {
+            job_id: result.job_id,
+            tile: result.work.id.tile,
+            pass: result.work.id.pass,
+            sums,
+            stats: Some((&stats).into()),
+        });
+        None
+    }
+
+    /// A lease call's reply: the batches to render (none once interrupted: leaving gives them
+    /// back), or the end.
+    fn leased(
+        &mut self,
+        leased: Result<(Duration, Result<tessera_proto::LeaseReply, tonic::Status>), JoinError>,
+    ) -> Result<Vec<tessera_proto::Batch>, Exit> {
+        let reply = match leased {
+            Ok((took, Ok(reply))) => {
+                self.round_trip.record(took);
+                reply
+            }
+            Ok((_, Err(status))) => {
+                return Err(Exit::lost(Lost::Call {
+                    call: Call::Lease,
+                    status,
+                }));
+            }
+            Err(error) => {
+                return Err(Exit::lost(Lost::Task {
+                    what: "lease",
+                    error,
+                }));
+            }
+        };
+        if reply.job_done {
+            return Err(Exit::done());
+        }
+        if reply.batches.is_empty() {
+            self.next_lease =
+                Instant::now() + Duration::from_millis(reply.retry_after_ms.max(10) as u64);
+        }
+        Ok(if self.finishing {
+            Vec::new()
+        } else {
+            reply.batches
+        })
+    }
+
+    /// The render threads' share of time spent rendering since the last heartbeat (whose
+    /// time this one becomes).
+    fn busy_since_beat(&mut self, render_seconds: f64) -> f64 {
+        let (at, rendered) = self.beat_at;
+        let wall = at.elapsed().as_secs_f64() * self.threads as f64;
+        self.beat_at = (Instant::now(), render_seconds);
+        if wall > 0.0 {
+            (render_seconds - rendered) / wall
+        } else {
+            0.0
+        }
+    }
+
+    /// A heartbeat's reply: the round trip measured, or the end.
+    fn beaten(
+        &mut self,
+        beat: Result<(Duration, Result<bool, tonic::Status>), JoinError>,
+    ) -> Option<Exit> {
+        match beat {
+            Ok((took, Ok(done))) => {
+                self.round_trip.record(took);
+                done.then(Exit::done)
+            }
+            Ok((_, Err(status))) => Some(Exit::lost(Lost::Call {
+                call: Call::Heartbeat,
+                status,
+            })),
+            Err(error) => Some(Exit::lost(Lost::Task {
+                what: "heartbeat",
+                error,
+            })),
+        }
+    }
+
+    /// Ctrl-C number `count`: the first finishes the batches in hand, the second (or the
+    /// first with nothing in hand) abandons them.
+    fn interrupted(&mut self, count: u32, events: &Events) -> Option<Exit> {
+        let abandoning = count >= 2 || self.in_flight == 0;
+        events(Event::Interrupted {
+            in_hand: self.in_flight,
+            abandoning,
+        });
+        if abandoning {
+            return Some(Exit::leaving(
+                "interrupted; abandoned the batches in hand",
+                SessionEnd::Interrupted,
+            ));
+        }
+        self.finishing = true;
+        None
     }
 }
 
@@ -512,6 +777,326 @@ fn describe(batches: &[BatchSums]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::Mutex;
+    use tessera_job::BatchId;
+    use tessera_job::film::Tile;
+    use tessera_proto::{Batch, LeaseReply};
+
+    /// An events sink and what it received.
+    fn recorder() -> (Events, Arc<Mutex<Vec<Event>>>) {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let sink = seen.clone();
+        (Arc::new(move |e| sink.lock().unwrap().push(e)), seen)
+    }
+
+    /// A 4×4 batch of job `job` asking for samples 0..2 (32 samples).
+    fn batch(job: &str, tile: u32) -> Batch {
+        Batch {
+            job_id: job.into(),
+            tile,
+            width: 4,
+            height: 4,
+            sample_begin: 0,
+            sample_end: 2,
+            ..Default::default()
+        }
+    }
+
+    fn result(samples: u64, sums: Result<(Vec<u8>, PathStats), String>) -> BatchResult {
+        BatchResult {
+            job_id: "j".into(),
+            work: WorkItem {
+                id: BatchId { tile: 3, pass: 1 },
+                tile: Tile {
+                    x: 0,
+                    y: 0,
+                    width: 4,
+                    height: 4,
+                },
+                samples: 0..2,
+            },
+            sums,
+            samples,
+            seconds: 0.5,
+        }
+    }
+
+    fn status(code: Code) -> tonic::Status {
+        tonic::Status::new(code, "no")
+    }
+
+    #[test]
+    fn leases_keep_a_batch_a_thread_then_the_round_trips_work_in_hand() {
+        let mut state = State::new(2, 0.0);
+        let now = Instant::now();
+        assert!(state.lease_due(now));
+        state.started(32);
+        assert!(state.lease_due(now));
+        state.started(32);
+        assert!(!state.lease_due(now), "a batch for each of 2 threads");
+        // Timed: 64 samples/s a thread, 128 for the worker; AHEAD (0.5 s) of it is 64.
+        state.throughput.record(32, 0.5);
+        assert!(!state.lease_due(now), "64 samples in hand cover 0.5 s");
+        // A slow link: 0.5 s each way adds two round trips' worth.
+        state.round_trip.record(Duration::from_millis(500));
+        assert!(state.lease_due(now));
+        state.next_lease = now + Duration::from_secs(1);
+        assert!(!state.lease_due(now), "the coordinator asked to wait");
+        state.next_lease = now;
+        state.finishing = true;
+        assert!(!state.lease_due(now), "interrupted: no more leases");
+    }
+
+    #[test]
+    fn finished_batches_wait_for_company_unless_nothing_renders() {
+        let (events, _) = recorder();
+        let mut totals = Totals::default();
+        let mut state = State::new(1, 0.0);
+        assert!(state.take_submission(0).is_none());
+        state.started(32);
+        state.started(32);
+        assert!(
+            state
+                .rendered(
+                    result(32, Ok((vec![1], PathStats::default()))),
+                    &mut totals,
+                    &events
+                )
+                .is_none()
+        );
+        assert_eq!((state.in_flight, state.in_flight_samples), (1, 32));
+        assert_eq!(
+            (totals.batches, totals.samples, totals.render_seconds),
+            (1, 32, 0.5)
+        );
+        // One still rendering: the finished one waits (the loop sleeps till its delay ends).
+        assert!(state.take_submission(0).is_none());
+        assert!(state.submit_wait(0));
+        state.pending_since -= SUBMIT_DELAY;
+        assert!(
+            state.take_submission(MAX_SUBMITS_IN_FLIGHT).is_none(),
+            "no call free"
+        );
+        assert!(!state.submit_wait(MAX_SUBMITS_IN_FLIGHT));
+        let sent = state.take_submission(0).expect("waited its delay");
+        assert_eq!((sent.len(), sent[0].tile, sent[0].pass), (1, 3, 1));
+        assert!(state.pending.is_empty());
+        // Nothing rendering: at once.
+        state.rendered(
+            result(32, Ok((vec![1], PathStats::default()))),
+            &mut totals,
+            &events,
+        );
+        assert_eq!(state.take_submission(0).map(|b| b.len()), Some(1));
+    }
+
+    #[test]
+    fn a_thread_running_dry_ends_the_wait_for_a_lease_and_a_panic_leaves() {
+        let (events, seen) = recorder();
+        let mut totals = Totals::default();
+        let mut state = State::new(1, 0.0);
+        state.started(32);
+        state.started(32);
+        let later = Instant::now() + Duration::from_secs(5);
+        state.next_lease = later;
+        state.rendered(
+            result(32, Ok((vec![], PathStats::default()))),
+            &mut totals,
+            &events,
+        );
+        assert!(state.next_lease < later);
+        let exit = state
+            .rendered(result(32, Err("boom".into())), &mut totals, &events)
+            .expect("a panic ends the session");
+        assert_eq!(exit.leave, Some("a render panicked"));
+        assert!(matches!(exit.end, SessionEnd::Interrupted));
+        assert_eq!(totals.batches, 1, "the panicked batch is not counted");
+        assert!(
+            matches!(&seen.lock().unwrap()[..], [Event::Panicked { tile: 3, pass: 1, message }] if message == "boom")
+        );
+    }
+
+    #[test]
+    fn batches_held_for_a_scene_count_in_hand_and_load_it_once() {
+        let mut state = State::new(1, 0.0);
+        assert_eq!(state.hold(batch("a", 0)).as_deref(), Some("a"));
+        assert_eq!(
+            state.hold(batch("a", 1)),
+            None,
+            "its scene is already on its way"
+        );
+        assert_eq!(state.hold(batch("b", 2)).as_deref(), Some("b"));
+        assert_eq!((state.in_flight, state.in_flight_samples), (3, 96));
+        let held = state.release("a");
+        assert_eq!(held.iter().map(|b| b.tile).collect::<Vec<_>>(), [0, 1]);
+        assert_eq!((state.in_flight, state.in_flight_samples), (1, 32));
+        assert!(state.release("a").is_empty());
+        assert_eq!(
+            state.hold(batch("a", 3)).as_deref(),
+            Some("a"),
+            "held again: loaded again"
+        );
+    }
+
+    #[test]
+    fn lease_replies_measure_the_round_trip_and_say_when_to_ask_again() {
+        let mut state = State::new(1, 0.0);
+        let reply = |batches: Vec<Batch>, job_done, retry_after_ms| {
+            Ok((
+                Duration::from_millis(500),
+                Ok(LeaseReply {
+                    batches,
+                    job_done,
+                    retry_after_ms,
+                }),
+            ))
+        };
+        let got = state.leased(reply(vec![batch("a", 0)], false, 0)).unwrap();
+        assert_eq!(got.len(), 1);
+        assert_eq!(state.round_trip.ahead(), AHEAD + Duration::from_secs(1));
+        let before = Instant::now();
+        assert!(state.leased(reply(vec![], false, 0)).unwrap().is_empty());
+        assert!(
+            state.next_lease >= before + Duration::from_millis(10),
+            "at least 10 ms"
+        );
+        state.leased(reply(vec![], false, 2000)).unwrap();
+        assert!(state.next_lease >= before + Duration::from_secs(2));
+        state.finishing = true;
+        assert!(
+            state
+                .leased(reply(vec![batch("a", 1)], false, 0))
+                .unwrap()
+                .is_empty(),
+            "interrupted: given back by leaving"
+        );
+        let done = state.leased(reply(vec![], true, 0)).unwrap_err();
+        assert!(matches!(
+            done,
+            Exit {
+                leave: None,
+                end: SessionEnd::Done
+            }
+        ));
+        let lost = state
+            .leased(Ok((Duration::ZERO, Err(status(Code::NotFound)))))
+            .unwrap_err();
+        assert!(matches!(
+            lost.end,
+            SessionEnd::Lost(Lost::Call {
+                call: Call::Lease,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn heartbeats_and_submissions_end_the_session_or_not() {
+        let mut state = State::new(2, 10.0);
+        assert!(
+            state
+                .beaten(Ok((Duration::from_millis(500), Ok(false))))
+                .is_none()
+        );
+        assert_eq!(state.round_trip.ahead(), AHEAD + Duration::from_secs(1));
+        assert!(matches!(
+            state.beaten(Ok((Duration::ZERO, Ok(true)))),
+            Some(Exit {
+                end: SessionEnd::Done,
+                ..
+            })
+        ));
+        assert!(matches!(
+            state.beaten(Ok((Duration::ZERO, Err(status(Code::NotFound))))),
+            Some(Exit {
+                leave: None,
+                end: SessionEnd::Lost(Lost::Call {
+                    call: Call::Heartbeat,
+                    ..
+                })
+            })
+        ));
+        let (events, seen) = recorder();
+        assert!(submitted(Ok(("tile 1 pass 0".into(), Ok(false))), &events).is_none());
+        assert!(matches!(
+            submitted(Ok((String::new(), Ok(true))), &events),
+            Some(Exit {
+                end: SessionEnd::Done,
+                ..
+            })
+        ));
+        assert!(
+            submitted(
+                Ok(("tile 1 pass 0".into(), Err(status(Code::InvalidArgument)))),
+                &events
+            )
+            .is_none()
+        );
+        assert!(
+            matches!(&seen.lock().unwrap()[..], [Event::SubmissionRejected { what, .. }] if what == "tile 1 pass 0")
+        );
+        assert!(matches!(
+            submitted(Ok((String::new(), Err(status(Code::Unavailable)))), &events),
+            Some(Exit {
+                end: SessionEnd::Lost(Lost::Call {
+                    call: Call::Submit,
+                    ..
+                }),
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn the_busy_share_is_of_the_threads_time_since_the_last_beat() {
+        let mut state = State::new(2, 10.0);
+        state.beat_at.0 -= Duration::from_secs(4);
+        // 4 s of 2 threads, 6 s of them rendering.
+        let busy = state.busy_since_beat(16.0);
+        assert!((busy - 0.75).abs() < 0.01, "{busy}");
+        assert_eq!(state.beat_at.1, 16.0);
+    }
+
+    #[test]
+    fn the_first_interrupt_finishes_the_batches_in_hand_the_second_abandons_them() {
+        let (events, seen) = recorder();
+        let mut state = State::new(1, 0.0);
+        state.started(32);
+        assert!(state.interrupted(1, &events).is_none());
+        assert!(state.finishing && !state.drained(true));
+        let exit = state.interrupted(2, &events).expect("abandoned");
+        assert_eq!(
+            exit.leave,
+            Some("interrupted; abandoned the batches in hand")
+        );
+        assert!(matches!(
+            &seen.lock().unwrap()[..],
+            [
+                Event::Interrupted {
+                    in_hand: 1,
+                    abandoning: false
+                },
+                Event::Interrupted {
+                    in_hand: 1,
+                    abandoning: true
+                }
+            ]
+        ));
+        // Nothing in hand: the first abandons.
+        let mut idle = State::new(1, 0.0);
+        assert!(idle.interrupted(1, &events).is_some());
+        // Finishing, everything rendered and acknowledged: drained.
+        let mut totals = Totals::default();
+        state.rendered(
+            result(32, Ok((vec![], PathStats::default()))),
+            &mut totals,
+            &events,
+        );
+        assert!(!state.drained(true), "its sums are not sent yet");
+        state.take_submission(0).unwrap();
+        assert!(!state.drained(false), "nor acknowledged");
+        assert!(state.drained(true));
+    }
 
     #[test]
     fn work_in_hand_covers_the_round_trip() {
