@@ -94,7 +94,7 @@ pub enum WorkerError {
 
 /// Run a worker until the job is done or it is interrupted. `interrupts` counts Ctrl-Cs.
 pub async fn run(
-    config: WorkerConfig,
+    mut config: WorkerConfig,
     mut interrupts: watch::Receiver<u32>,
 ) -> Result<WorkerSummary, WorkerError> {
     let events = config.events.clone();
@@ -114,7 +114,7 @@ pub async fn run(
             .expect("scenes lock")
             .insert(hash.to_vec(), scene.clone());
     }
-    let cache = config.cache.map(Arc::new);
+    let cache = config.cache.take().map(Arc::new);
     let mut backoff = Backoff::new();
     let mut totals = Totals::default();
     let mut failures = 0u32;
@@ -123,30 +123,7 @@ pub async fn run(
         if *interrupts.borrow() > 0 {
             return Ok(totals.summary(StopReason::Interrupted, start));
         }
-        let attempt = async {
-            let mut client = connect(&config.coordinator, &token, config.ca.as_deref()).await?;
-            let joined = client
-                .join(JoinRequest {
-                    protocol_version: PROTOCOL_VERSION,
-                    worker_name: config.name.clone(),
-                    threads: config.threads as u32,
-                    estimator_version: ESTIMATOR_VERSION,
-                })
-                .await
-                .map_err(|s| {
-                    // A transport failure at the first call of a connection (a GOAWAY).
-                    if let Some(failure) = classify_status(&config.coordinator, &s) {
-                        JoinFailure::Connect(failure)
-                    } else if matches!(s.code(), Code::FailedPrecondition | Code::Unauthenticated) {
-                        JoinFailure::Refused(s)
-                    } else {
-                        JoinFailure::Call(s)
-                    }
-                })?
-                .into_inner();
-            Ok::<_, JoinFailure>((client, joined.worker_id, joined.job))
-        };
-        let (mut client, worker_id, first_job) = match attempt.await {
+        let (mut client, worker_id, first_job) = match join(&config, &token).await {
             Ok(x) => x,
             Err(JoinFailure::Refused(s)) => {
                 return Err(WorkerError::Refused {
@@ -183,28 +160,19 @@ pub async fn run(
         joined_before = true;
         backoff.reset();
         if config.prefetch_only {
-            let Some(job) = first_job else {
-                return Err(WorkerError::NothingToPrefetch);
-            };
-            match fetch_bundle(&mut client, &worker_id, &job.bundle_hash, cache.as_deref()).await {
-                Ok((_, fetched)) => {
-                    events(fetched);
-                    let _ = client
-                        .leave(LeaveRequest {
-                            worker_id: worker_id.clone(),
-                            reason: "prefetched the bundle".into(),
-                        })
-                        .await;
-                    return Ok(totals.summary(StopReason::Prefetched, start));
-                }
-                Err(e) => {
-                    events(Event::SceneFailed {
-                        error: e.to_string(),
-                    });
-                    tokio::time::sleep(backoff.wait()).await;
-                    continue;
-                }
+            if prefetch(
+                &mut client,
+                &worker_id,
+                first_job,
+                cache.as_deref(),
+                &events,
+            )
+            .await?
+            {
+                return Ok(totals.summary(StopReason::Prefetched, start));
             }
+            tokio::time::sleep(backoff.wait()).await;
+            continue;
         }
         events(Event::Joined {
             worker_id: worker_id.clone(),
@@ -237,6 +205,65 @@ pub async fn run(
                 });
                 tokio::time::sleep(backoff.wait()).await;
             }
+        }
+    }
+}
+
+/// Connect to the coordinator and join: the connection, this worker's id, and the job that
+/// comes first.
+async fn join(
+    config: &WorkerConfig,
+    token: &TokenInterceptor,
+) -> Result<(client::Client, String, Option<tessera_proto::Job>), JoinFailure> {
+    let mut client = connect(&config.coordinator, token, config.ca.as_deref()).await?;
+    let joined = client
+        .join(JoinRequest {
+            protocol_version: PROTOCOL_VERSION,
+            worker_name: config.name.clone(),
+            threads: config.threads as u32,
+            estimator_version: ESTIMATOR_VERSION,
+        })
+        .await
+        .map_err(|s| {
+            // A transport failure at the first call of a connection (a GOAWAY).
+            if let Some(failure) = classify_status(&config.coordinator, &s) {
+                JoinFailure::Connect(failure)
+            } else if matches!(s.code(), Code::FailedPrecondition | Code::Unauthenticated) {
+                JoinFailure::Refused(s)
+            } else {
+                JoinFailure::Call(s)
+            }
+        })?
+        .into_inner();
+    Ok((client, joined.worker_id, joined.job))
+}
+
+/// `--prefetch`: fetch `job`'s bundle into the cache and leave. `false`: the fetch failed (it
+/// is published; the caller tries again after a pause).
+async fn prefetch(
+    client: &mut client::Client,
+    worker_id: &str,
+    job: Option<tessera_proto::Job>,
+    cache: Option<&cache::ChunkCache>,
+    events: &Events,
+) -> Result<bool, WorkerError> {
+    let job = job.ok_or(WorkerError::NothingToPrefetch)?;
+    match fetch_bundle(client, worker_id, &job.bundle_hash, cache).await {
+        Ok((_, fetched)) => {
+            events(fetched);
+            let _ = client
+                .leave(LeaveRequest {
+                    worker_id: worker_id.to_string(),
+                    reason: "prefetched the bundle".into(),
+                })
+                .await;
+            Ok(true)
+        }
+        Err(e) => {
+            events(Event::SceneFailed {
+                error: e.to_string(),
+            });
+            Ok(false)
         }
     }
 }
