@@ -281,79 +281,52 @@ pub fn log_coordinator_event(e: &CoordinatorEvent) {
     }
 }
 
-/// One worker event as a log line, with its fields.
+/// One worker event as a log line, with its fields ([`tessera_worker::Event::fields`]).
+/// `tracing` wants a line's field names at compile time: the line declares every name a worker
+/// event's field has, and records those this one has.
 pub fn log_worker_event(e: &tessera_worker::Event) {
-    use tessera_worker::Event as W;
+    use tessera_worker::events::Value;
     let warn = e.severity() == tessera_worker::Severity::Warning;
     let kind = e.kind();
-    match e {
-        W::Retrying {
-            error,
-            attempt,
-            next_secs,
-        } => emit!(warn, kind, {
-            error = %error,
-            attempt = *attempt,
-            next_secs = *next_secs,
-        }, "{e}"),
-        W::Reconnected { coordinator } => {
-            emit!(warn, kind, { coordinator = %coordinator, }, "{e}")
-        }
-        W::BundleFetched {
-            bytes,
-            chunks,
-            fetched_chunks,
-            fetched_bytes,
-            seconds,
-        } => emit!(warn, kind, {
-            bytes = *bytes,
-            chunks = *chunks as u64,
-            fetched_chunks = *fetched_chunks as u64,
-            fetched_bytes = *fetched_bytes,
-            seconds = *seconds,
-        }, "{e}"),
-        W::SceneLoaded {
-            name,
-            triangles,
-            job_id,
-        } => emit!(warn, kind, {
-            scene = %name,
-            triangles = *triangles as u64,
-            job_id = %job_id,
-        }, "{e}"),
-        W::SceneFailed { error } | W::Lost { error } => {
-            emit!(warn, kind, { error = %error, }, "{e}")
-        }
-        W::Joined {
-            worker_id,
-            job_id,
-            coordinator,
-        } => emit!(warn, kind, {
-            worker = %worker_id,
-            job_id = %job_id,
-            coordinator = %coordinator,
-        }, "{e}"),
-        W::BadBatch { .. } => emit!(warn, kind, {}, "{e}"),
-        W::SubmissionRejected { what, message } => {
-            emit!(warn, kind, { what = %what, reason = %message, }, "{e}")
-        }
-        W::Panicked {
-            tile,
-            pass,
-            message,
-        } => emit!(warn, kind, {
-            tile = *tile,
-            pass = *pass,
-            reason = %message,
-        }, "{e}"),
-        W::Interrupted {
-            in_hand,
-            abandoning,
-        } => emit!(warn, kind, {
-            in_hand = *in_hand as u64,
-            abandoning = *abandoning,
-        }, "{e}"),
-    }
+    let fields = e.fields();
+    let get = |name: &str| fields.iter().find(|(n, _)| *n == name).map(|&(_, v)| v);
+    let text = |name| match get(name) {
+        Some(Value::Text(t)) => Some(t),
+        _ => None,
+    };
+    let count = |name| match get(name) {
+        Some(Value::U64(n)) => Some(n),
+        _ => None,
+    };
+    let real = |name| match get(name) {
+        Some(Value::F64(x)) => Some(x),
+        _ => None,
+    };
+    let flag = |name| match get(name) {
+        Some(Value::Bool(b)) => Some(b),
+        _ => None,
+    };
+    emit!(warn, kind, {
+        error = text("error"),
+        attempt = count("attempt"),
+        next_secs = real("next_secs"),
+        coordinator = text("coordinator"),
+        bytes = count("bytes"),
+        chunks = count("chunks"),
+        fetched_chunks = count("fetched_chunks"),
+        fetched_bytes = count("fetched_bytes"),
+        seconds = real("seconds"),
+        scene = text("scene"),
+        triangles = count("triangles"),
+        job_id = text("job_id"),
+        worker = text("worker"),
+        what = text("what"),
+        reason = text("reason"),
+        tile = count("tile"),
+        pass = count("pass"),
+        in_hand = count("in_hand"),
+        abandoning = flag("abandoning"),
+    }, "{e}")
 }
 
 /// A worker's events sink: every event, or (`warnings_only`, the embedded farm) only those an
@@ -369,6 +342,109 @@ pub fn worker_events(warnings_only: bool) -> tessera_worker::Events {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Where a test's log lines go.
+    #[derive(Clone, Default)]
+    struct Captured(Arc<Mutex<Vec<u8>>>);
+
+    impl std::io::Write for Captured {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(buf);
+            Ok(buf.len())
+        }
+
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_worker_events_fields_are_all_in_its_json_line() {
+        use tessera_worker::Event as W;
+        use tessera_worker::events::Value;
+        let text = |s: &str| s.to_string();
+        let events = [
+            W::Retrying {
+                error: text("e"),
+                attempt: 3,
+                next_secs: 0.5,
+            },
+            W::Reconnected {
+                coordinator: text("c"),
+            },
+            W::BundleFetched {
+                bytes: 10,
+                chunks: 4,
+                fetched_chunks: 1,
+                fetched_bytes: 2,
+                seconds: 0.25,
+            },
+            W::SceneLoaded {
+                name: text("n"),
+                triangles: 12,
+                job_id: text("j"),
+            },
+            W::SceneFailed { error: text("e") },
+            W::Joined {
+                worker_id: text("w"),
+                job_id: text("j"),
+                coordinator: text("c"),
+            },
+            W::Lost { error: text("e") },
+            W::BadBatch { message: text("m") },
+            W::SubmissionRejected {
+                what: text("t"),
+                message: text("m"),
+            },
+            W::Panicked {
+                tile: 1,
+                pass: 2,
+                message: text("m"),
+            },
+            W::Interrupted {
+                in_hand: 5,
+                abandoning: true,
+            },
+        ];
+        let captured = Captured::default();
+        let writer = captured.clone();
+        let subscriber = tracing_subscriber::fmt()
+            .with_target(false)
+            .json()
+            .flatten_event(true)
+            .with_writer(move || writer.clone())
+            .finish();
+        tracing::subscriber::with_default(subscriber, || events.iter().for_each(log_worker_event));
+        let out = String::from_utf8(captured.0.lock().unwrap().clone()).unwrap();
+        let lines: Vec<serde_json::Value> = out
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), events.len());
+        for (e, line) in events.iter().zip(&lines) {
+            assert_eq!(line["event"], e.kind());
+            assert_eq!(line["message"], e.to_string());
+            let fields = e.fields();
+            for (name, value) in &fields {
+                let logged = &line[*name];
+                let same = match value {
+                    Value::Text(t) => logged == t,
+                    Value::U64(n) => logged == n,
+                    Value::F64(x) => logged == x,
+                    Value::Bool(b) => logged == b,
+                };
+                assert!(same, "{}: {name} = {value:?} logged as {logged}", e.kind());
+            }
+            let extra: Vec<&String> = line
+                .as_object()
+                .unwrap()
+                .keys()
+                .filter(|k| !["timestamp", "level", "event", "message"].contains(&k.as_str()))
+                .filter(|k| !fields.iter().any(|(n, _)| n == k))
+                .collect();
+            assert!(extra.is_empty(), "{}: {extra:?}", e.kind());
+        }
+    }
 
     #[test]
     fn eta_reads_in_the_largest_useful_units() {

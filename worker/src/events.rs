@@ -1,5 +1,7 @@
 //! What happens in a worker, as data: the command line turns each [`Event`] into a log line
-//! (human or JSON); the embedded farm of `tessera render` shows only the warnings.
+//! (human or JSON); the embedded farm of `tessera render` shows only the warnings. Each event
+//! is described here alone: its name ([`Event::kind`]), its [`Severity`], its sentence
+//! (`Display`) and its fields ([`Event::fields`]).
 
 use std::fmt;
 use std::sync::Arc;
@@ -89,6 +91,89 @@ impl Event {
             | Event::SubmissionRejected { .. }
             | Event::Panicked { .. } => Severity::Warning,
             _ => Severity::Info,
+        }
+    }
+}
+
+/// A field's value in a machine-readable log line.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Value<'a> {
+    Text(&'a str),
+    U64(u64),
+    F64(f64),
+    Bool(bool),
+}
+
+impl Event {
+    /// The event's fields for machine-readable logs, by the names their readers use. With
+    /// [`Event::kind`], [`Event::severity`] and the sentence (`Display`), all that is said of an
+    /// event is here: the command line's log reads it.
+    pub fn fields(&self) -> Vec<(&'static str, Value<'_>)> {
+        use Value::{Bool, F64, Text, U64};
+        match self {
+            Event::Retrying {
+                error,
+                attempt,
+                next_secs,
+            } => vec![
+                ("error", Text(error)),
+                ("attempt", U64(*attempt as u64)),
+                ("next_secs", F64(*next_secs)),
+            ],
+            Event::Reconnected { coordinator } => vec![("coordinator", Text(coordinator))],
+            Event::BundleFetched {
+                bytes,
+                chunks,
+                fetched_chunks,
+                fetched_bytes,
+                seconds,
+            } => vec![
+                ("bytes", U64(*bytes)),
+                ("chunks", U64(*chunks as u64)),
+                ("fetched_chunks", U64(*fetched_chunks as u64)),
+                ("fetched_bytes", U64(*fetched_bytes)),
+                ("seconds", F64(*seconds)),
+            ],
+            Event::SceneLoaded {
+                name,
+                triangles,
+                job_id,
+            } => vec![
+                ("scene", Text(name)),
+                ("triangles", U64(*triangles as u64)),
+                ("job_id", Text(job_id)),
+            ],
+            Event::SceneFailed { error } | Event::Lost { error } => vec![("error", Text(error))],
+            Event::Joined {
+                worker_id,
+                job_id,
+                coordinator,
+            } => vec![
+                ("worker", Text(worker_id)),
+                ("job_id", Text(job_id)),
+                ("coordinator", Text(coordinator)),
+            ],
+            // The batch is in the sentence only.
+            Event::BadBatch { .. } => vec![],
+            Event::SubmissionRejected { what, message } => {
+                vec![("what", Text(what)), ("reason", Text(message))]
+            }
+            Event::Panicked {
+                tile,
+                pass,
+                message,
+            } => vec![
+                ("tile", U64(*tile as u64)),
+                ("pass", U64(*pass as u64)),
+                ("reason", Text(message)),
+            ],
+            Event::Interrupted {
+                in_hand,
+                abandoning,
+            } => vec![
+                ("in_hand", U64(*in_hand as u64)),
+                ("abandoning", Bool(*abandoning)),
+            ],
         }
     }
 }
