@@ -29,26 +29,23 @@ use tokio::sync::watch;
 use tonic::Code;
 
 use crate::backoff::Backoff;
-use crate::client::{Failure, connect, explain_with};
+pub use crate::client::{ConnectError, Distrust, UrlError};
+use crate::client::{classify_status, connect};
 
 /// Why a join failed.
+#[derive(Debug, thiserror::Error)]
 enum JoinFailure {
     /// The coordinator refused this worker (token, version): it stops.
-    Refused(String),
-    /// A mistake in this worker's set-up: it stops.
-    Setup(String),
-    /// Passing: it tries again.
-    Passing(String),
+    #[error("{}", .0.message())]
+    Refused(tonic::Status),
+    /// No connection (a set-up mistake stops the worker; anything else is tried again).
+    #[error(transparent)]
+    Connect(#[from] ConnectError),
+    /// The join call failed for a passing reason: it tries again.
+    #[error("join failed: {}", .0.message())]
+    Call(tonic::Status),
 }
 
-impl From<Failure> for JoinFailure {
-    fn from(f: Failure) -> JoinFailure {
-        match f {
-            Failure::Setup(m) => JoinFailure::Setup(m),
-            Failure::Passing(m) => JoinFailure::Passing(m),
-        }
-    }
-}
 use crate::scenes::{Loader, Scenes, fetch_bundle};
 use crate::session::{Session, SessionEnd};
 use crate::summary::Totals;
@@ -77,17 +74,27 @@ pub struct WorkerConfig {
     pub prefetch_only: bool,
 }
 
+/// Why a worker stopped before its job was done.
 #[derive(Debug, thiserror::Error)]
 pub enum WorkerError {
-    #[error("the coordinator refused this worker: {0}")]
-    Refused(String),
+    /// The coordinator refused this worker (its token, its protocol or estimator version).
+    #[error("the coordinator refused this worker: {message}")]
+    Refused { code: Code, message: String },
+    #[error("cannot start render threads: {0}")]
+    RenderThreads(rayon::ThreadPoolBuildError),
+    /// The shared token cannot be sent (tessera-proto's words).
     #[error("{0}")]
-    Fatal(String),
+    Token(String),
+    /// A set-up mistake: the URL, the TLS flags, the coordinator's certificate.
+    #[error(transparent)]
+    Connect(ConnectError),
+    #[error("the coordinator has no job whose scene could be prefetched")]
+    NothingToPrefetch,
 }
 
 /// Run a worker until the job is done or it is interrupted. `interrupts` counts Ctrl-Cs.
 pub async fn run(
-    config: WorkerConfig,
+    mut config: WorkerConfig,
     mut interrupts: watch::Receiver<u32>,
 ) -> Result<WorkerSummary, WorkerError> {
     let events = config.events.clone();
@@ -96,9 +103,9 @@ pub async fn run(
         rayon::ThreadPoolBuilder::new()
             .num_threads(config.threads)
             .build()
-            .map_err(|e| WorkerError::Fatal(format!("cannot start render threads: {e}")))?,
+            .map_err(WorkerError::RenderThreads)?,
     );
-    let token = TokenInterceptor::new(config.token.as_deref()).map_err(WorkerError::Fatal)?;
+    let token = TokenInterceptor::new(config.token.as_deref()).map_err(WorkerError::Token)?;
     // Scenes by bundle hash, kept across jobs and reconnections.
     let scenes: Scenes = Arc::new(Mutex::new(HashMap::new()));
     if let Some((hash, scene)) = &config.preloaded {
@@ -107,7 +114,7 @@ pub async fn run(
             .expect("scenes lock")
             .insert(hash.to_vec(), scene.clone());
     }
-    let cache = config.cache.map(Arc::new);
+    let cache = config.cache.take().map(Arc::new);
     let mut backoff = Backoff::new();
     let mut totals = Totals::default();
     let mut failures = 0u32;
@@ -116,44 +123,21 @@ pub async fn run(
         if *interrupts.borrow() > 0 {
             return Ok(totals.summary(StopReason::Interrupted, start));
         }
-        let attempt = async {
-            let mut client = connect(&config.coordinator, &token, config.ca.as_deref()).await?;
-            let joined = client
-                .join(JoinRequest {
-                    protocol_version: PROTOCOL_VERSION,
-                    worker_name: config.name.clone(),
-                    threads: config.threads as u32,
-                    estimator_version: ESTIMATOR_VERSION,
-                })
-                .await
-                .map_err(|s| {
-                    if matches!(s.code(), Code::FailedPrecondition | Code::Unauthenticated) {
-                        JoinFailure::Refused(s.message().to_string())
-                    } else if s.code() == Code::Unknown || s.code() == Code::Internal {
-                        // A transport failure at the first call of a connection.
-                        explain_with(
-                            &config.coordinator,
-                            &client::status_causes(&s),
-                            &format!("{s:?}"),
-                        )
-                        .into()
-                    } else {
-                        JoinFailure::Passing(format!("join failed: {}", s.message()))
-                    }
-                })?
-                .into_inner();
-            Ok::<_, JoinFailure>((client, joined.worker_id, joined.job))
-        };
-        let (mut client, worker_id, first_job) = match attempt.await {
+        let (mut client, worker_id, first_job) = match join(&config, &token).await {
             Ok(x) => x,
-            Err(JoinFailure::Refused(why)) => return Err(WorkerError::Refused(why)),
-            Err(JoinFailure::Setup(why)) => return Err(WorkerError::Fatal(why)),
-            Err(JoinFailure::Passing(e)) => {
+            Err(JoinFailure::Refused(s)) => {
+                return Err(WorkerError::Refused {
+                    code: s.code(),
+                    message: s.message().to_string(),
+                });
+            }
+            Err(JoinFailure::Connect(e)) if e.is_setup() => return Err(WorkerError::Connect(e)),
+            Err(e) => {
                 failures += 1;
                 let wait = backoff.wait();
                 if failures == 1 || failures.is_multiple_of(10) {
                     events(Event::Retrying {
-                        error: e,
+                        error: e.to_string(),
                         attempt: failures,
                         next_secs: wait.as_secs_f64(),
                     });
@@ -176,28 +160,19 @@ pub async fn run(
         joined_before = true;
         backoff.reset();
         if config.prefetch_only {
-            let Some(job) = first_job else {
-                return Err(WorkerError::Fatal(
-                    "the coordinator has no job whose scene could be prefetched".into(),
-                ));
-            };
-            match fetch_bundle(&mut client, &worker_id, &job.bundle_hash, cache.as_deref()).await {
-                Ok((_, fetched)) => {
-                    events(fetched);
-                    let _ = client
-                        .leave(LeaveRequest {
-                            worker_id: worker_id.clone(),
-                            reason: "prefetched the bundle".into(),
-                        })
-                        .await;
-                    return Ok(totals.summary(StopReason::Prefetched, start));
-                }
-                Err(e) => {
-                    events(Event::SceneFailed { error: e });
-                    tokio::time::sleep(backoff.wait()).await;
-                    continue;
-                }
+            if prefetch(
+                &mut client,
+                &worker_id,
+                first_job,
+                cache.as_deref(),
+                &events,
+            )
+            .await?
+            {
+                return Ok(totals.summary(StopReason::Prefetched, start));
             }
+            tokio::time::sleep(backoff.wait()).await;
+            continue;
         }
         events(Event::Joined {
             worker_id: worker_id.clone(),
@@ -225,9 +200,70 @@ pub async fn run(
                 return Ok(totals.summary(StopReason::Interrupted, start));
             }
             SessionEnd::Lost(e) => {
-                events(Event::Lost { error: e });
+                events(Event::Lost {
+                    error: e.to_string(),
+                });
                 tokio::time::sleep(backoff.wait()).await;
             }
+        }
+    }
+}
+
+/// Connect to the coordinator and join: the connection, this worker's id, and the job that
+/// comes first.
+async fn join(
+    config: &WorkerConfig,
+    token: &TokenInterceptor,
+) -> Result<(client::Client, String, Option<tessera_proto::Job>), JoinFailure> {
+    let mut client = connect(&config.coordinator, token, config.ca.as_deref()).await?;
+    let joined = client
+        .join(JoinRequest {
+            protocol_version: PROTOCOL_VERSION,
+            worker_name: config.name.clone(),
+            threads: config.threads as u32,
+            estimator_version: ESTIMATOR_VERSION,
+        })
+        .await
+        .map_err(|s| {
+            // A transport failure at the first call of a connection (a GOAWAY).
+            if let Some(failure) = classify_status(&config.coordinator, &s) {
+                JoinFailure::Connect(failure)
+            } else if matches!(s.code(), Code::FailedPrecondition | Code::Unauthenticated) {
+                JoinFailure::Refused(s)
+            } else {
+                JoinFailure::Call(s)
+            }
+        })?
+        .into_inner();
+    Ok((client, joined.worker_id, joined.job))
+}
+
+/// `--prefetch`: fetch `job`'s bundle into the cache and leave. `false`: the fetch failed (it
+/// is published; the caller tries again after a pause).
+async fn prefetch(
+    client: &mut client::Client,
+    worker_id: &str,
+    job: Option<tessera_proto::Job>,
+    cache: Option<&cache::ChunkCache>,
+    events: &Events,
+) -> Result<bool, WorkerError> {
+    let job = job.ok_or(WorkerError::NothingToPrefetch)?;
+    match fetch_bundle(client, worker_id, &job.bundle_hash, cache).await {
+        Ok((_, fetched)) => {
+            events(fetched);
+            let _ = client
+                .leave(LeaveRequest {
+                    worker_id: worker_id.to_string(),
+                    reason: "prefetched the bundle".into(),
+                })
+                .await;
+            Ok(true)
+        }
+        Err(e) => {
+            events(Event::SceneFailed {
+                error: e.to_string(),
+            });
+            Ok(false)
         }
     }
 }
@@ -237,8 +273,6 @@ pub async fn run(
 pub async fn connect_channel(
     url: &str,
     ca: Option<&[u8]>,
-) -> Result<tonic::transport::Channel, String> {
-    client::channel(url, ca).await.map_err(|f| match f {
-        Failure::Setup(m) | Failure::Passing(m) => m,
-    })
+) -> Result<tonic::transport::Channel, ConnectError> {
+    client::channel(url, ca).await
 }
