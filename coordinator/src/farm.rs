@@ -137,7 +137,7 @@ pub enum LookupError {
 pub struct JobEnd {
     pub counters: JobCounters,
     pub stats: PathStats,
-    /// When it was retired.
+    /// When it ended: found complete or cancelled (before its image is written).
     pub at: Instant,
 }
 

@@ -373,7 +373,7 @@ impl Queue {
             )
         };
         if action == JobAction::Cancel {
-            self.retire(index).await?;
+            self.retire(index, Instant::now()).await?;
         } else {
             self.save()?;
         }
@@ -387,7 +387,7 @@ impl Queue {
     /// chunks freed if no live job shares them). Its phase is set already, so its film takes no
     /// more merges; it stays live until its image is on disk, so that a fetch meanwhile still
     /// finds it.
-    async fn retire(&self, index: usize) -> Result<(), CoordinatorError> {
+    async fn retire(&self, index: usize, ended: Instant) -> Result<(), CoordinatorError> {
         let (image, compacted) = {
             let farm = self.farm.lock().expect("farm lock");
             let job = farm.job(index);
@@ -408,7 +408,7 @@ impl Queue {
         }
         let (live, journal_dir) = {
             let mut farm = self.farm.lock().expect("farm lock");
-            let live = farm.retire(index, Instant::now());
+            let live = farm.retire(index, ended);
             let files = &farm.job(index).files;
             (live, files.journal.clone().filter(|_| !files.keep_journal))
         };
@@ -493,6 +493,8 @@ impl Queue {
 
     /// Retire every live job that is complete.
     pub(crate) async fn retire_completed(&self) -> Result<(), CoordinatorError> {
+        // When they were found complete: their time ends before their images are written.
+        let now = Instant::now();
         let complete: Vec<usize> = {
             let mut farm = self.farm.lock().expect("farm lock");
             let mut out = Vec::new();
@@ -506,7 +508,7 @@ impl Queue {
         };
         for i in complete {
             let started = self.started;
-            self.retire(i).await?;
+            self.retire(i, now).await?;
             let (id, name, samples, image) = {
                 let farm = self.farm.lock().expect("farm lock");
                 let job = farm.job(i);
