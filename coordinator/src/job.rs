@@ -569,16 +569,9 @@ mod tests {
 
     impl JobState {
         /// A worker joins this job alone (the farm gives ids in a coordinator): `#1`, `#2`, ….
-        fn join(
-            &mut self,
-            name: &str,
-            address: &str,
-            threads: u32,
-            now: Instant,
-        ) -> Result<String, RequestError> {
+        fn join(&mut self, threads: u32, now: Instant) -> Result<String, RequestError> {
             let id = format!("#{}", self.next_worker);
             self.next_worker += 1;
-            let _ = (name, address);
             self.admit(&id, threads, now);
             Ok(id)
         }
@@ -602,7 +595,7 @@ mod tests {
     fn batches_go_out_pass_major_and_merge_once() {
         let mut s = state();
         let t = Instant::now();
-        let w = s.join("a", "127.0.0.1:1", 1, t).unwrap();
+        let w = s.join(1, t).unwrap();
         let lease = s.lease(&w, 0.0, 0, t).unwrap();
         assert_eq!(
             lease.batches,
@@ -648,7 +641,7 @@ mod tests {
             s.submit(&w, b1, &bytes, PathStats::default(), t),
             Err(RequestError::NotLeased(b1))
         );
-        let other = s.join("b", "127.0.0.1:2", 1, t).unwrap();
+        let other = s.join(1, t).unwrap();
         assert_eq!(s.lease(&other, 0.0, 0, t).unwrap().batches[0], b1);
         assert!(matches!(
             s.submit("nobody", b1, &bytes, PathStats::default(), t),
@@ -671,8 +664,8 @@ mod tests {
     fn a_silent_worker_loses_its_leases_to_the_front_of_the_queue() {
         let mut s = state();
         let t = Instant::now();
-        let a = s.join("a", "x", 1, t).unwrap();
-        let b = s.join("b", "y", 1, t).unwrap();
+        let a = s.join(1, t).unwrap();
+        let b = s.join(1, t).unwrap();
         let lease_a = s.lease(&a, 0.0, 0, t).unwrap();
         s.heartbeat(&b, t + WORKER_TIMEOUT).unwrap();
         // The farm finds it silent (farm.rs tests the timeout and the `WorkerLost` event).
@@ -699,8 +692,8 @@ mod tests {
             &HashSet::new(),
         );
         let t = Instant::now();
-        let slow = s.join("slow", "x", 1, t).unwrap();
-        let fast = s.join("fast", "y", 1, t).unwrap();
+        let slow = s.join(1, t).unwrap();
+        let fast = s.join(1, t).unwrap();
         let only = s.lease(&slow, 0.0, 0, t).unwrap().batches;
         assert_eq!(only.len(), 1);
         let backup = s.lease(&fast, 0.0, 0, t).unwrap().batches;
@@ -727,8 +720,8 @@ mod tests {
             Film::new(16, 16, 4),
             &HashSet::new(),
         );
-        let slow = s.join("slow", "x", 1, t).unwrap();
-        let fast = s.join("fast", "y", fast_threads, t).unwrap();
+        let slow = s.join(1, t).unwrap();
+        let fast = s.join(fast_threads, t).unwrap();
         let held = s.lease(&slow, 1e9, 0, t).unwrap().batches;
         assert_eq!(held.len(), 16);
         (s, slow, fast, held)
@@ -762,7 +755,7 @@ mod tests {
         let backups = s.lease(&fast, 0.0, 2, t).unwrap().batches;
         assert_eq!(backups, vec![held[15], held[14]]);
         // A worker that joined saying 0 threads counts as one.
-        let zero = s.join("zero", "z", 0, t).unwrap();
+        let zero = s.join(0, t).unwrap();
         assert!(s.lease(&zero, 0.0, 2, t).unwrap().batches.is_empty());
         assert_eq!(s.lease(&zero, 0.0, 1, t).unwrap().batches.len(), 2);
     }
@@ -771,8 +764,8 @@ mod tests {
     fn progress_counts_merged_samples_and_workers() {
         let mut s = state();
         let t = Instant::now();
-        let a = s.join("alpha", "10.0.0.1:1", 4, t).unwrap();
-        s.join("beta", "10.0.0.2:1", 2, t).unwrap();
+        let a = s.join(4, t).unwrap();
+        s.join(2, t).unwrap();
         let lease = s.lease(&a, 5000.0, 0, t).unwrap();
         let first = lease.batches[0];
         let bytes = sums(&s, first, 1.0);
@@ -798,7 +791,7 @@ mod tests {
             &HashSet::new(),
         );
         let t = Instant::now();
-        let w = s.join("a", "x", 1, t).unwrap();
+        let w = s.join(1, t).unwrap();
         // 16 samples a batch; 1,600 samples/s × 1.5 s = 2,400 samples = 150 batches.
         assert_eq!(s.lease(&w, 1600.0, 0, t).unwrap().batches.len(), 150);
     }
