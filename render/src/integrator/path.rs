@@ -331,4 +331,336 @@ mod tests {
             "the estimator's output changed: bump ESTIMATOR_VERSION and pin the new digest"
         );
     }
+
+    /// A PNG of `w` × `h` texels (row-major from the top), encoded in memory.
+    fn png(w: u32, h: u32, texels: &[[u8; 4]]) -> Vec<u8> {
+        let image =
+            image::RgbaImage::from_fn(w, h, |x, y| image::Rgba(texels[(y * w + x) as usize]));
+        let mut bytes = std::io::Cursor::new(Vec::new());
+        image.write_to(&mut bytes, image::ImageFormat::Png).unwrap();
+        bytes.into_inner()
+    }
+
+    /// OBJ text built face by face: `v` (and `vt`, `vn`) lines with the face that uses them.
+    #[derive(Default)]
+    struct Obj {
+        text: String,
+        /// How many `v`, `vt` and `vn` lines so far (OBJ numbers each kind on its own).
+        vertices: usize,
+        uvs: usize,
+        normals: usize,
+    }
+
+    impl Obj {
+        fn usemtl(&mut self, name: &str) {
+            self.text += &format!("usemtl {name}\n");
+        }
+
+        /// A polygon, counter-clockwise seen from the side its normal (and an emitter's light)
+        /// points to, with texture coordinates `uv` or none.
+        fn face(&mut self, corners: &[[f32; 3]], uv: Option<&[[f32; 2]]>) {
+            let mut f = String::from("f");
+            for (i, p) in corners.iter().enumerate() {
+                self.vertices += 1;
+                self.text += &format!("v {} {} {}\n", p[0], p[1], p[2]);
+                match uv {
+                    Some(uv) => {
+                        self.uvs += 1;
+                        self.text += &format!("vt {} {}\n", uv[i][0], uv[i][1]);
+                        f += &format!(" {}/{}", self.vertices, self.uvs);
+                    }
+                    None => f += &format!(" {}", self.vertices),
+                }
+            }
+            self.text += &(f + "\n");
+        }
+
+        /// A UV sphere (counter-clockwise seen from outside) with its shading normals.
+        fn sphere(&mut self, centre: [f32; 3], r: f32, rings: usize, segments: usize) {
+            let (first, first_normal) = (self.vertices, self.normals);
+            for i in 0..=rings {
+                let theta = std::f32::consts::PI * i as f32 / rings as f32;
+                for j in 0..segments {
+                    let phi = std::f32::consts::TAU * j as f32 / segments as f32;
+                    let d = [
+                        theta.sin() * phi.cos(),
+                        theta.cos(),
+                        theta.sin() * phi.sin(),
+                    ];
+                    self.text += &format!(
+                        "v {} {} {}\nvn {} {} {}\n",
+                        centre[0] + r * d[0],
+                        centre[1] + r * d[1],
+                        centre[2] + r * d[2],
+                        d[0],
+                        d[1],
+                        d[2]
+                    );
+                    self.vertices += 1;
+                    self.normals += 1;
+                }
+            }
+            // Corner k of the sphere: its `v` and `vn` numbers.
+            let at = |i: usize, j: usize| i * segments + j % segments + 1;
+            for i in 0..rings {
+                for j in 0..segments {
+                    let quad = [at(i, j), at(i, j + 1), at(i + 1, j + 1), at(i + 1, j)];
+                    // At a pole two corners coincide: a triangle (no degenerate face).
+                    let corners: Vec<usize> = match i {
+                        0 => vec![quad[0], quad[2], quad[3]],
+                        _ if i + 1 == rings => vec![quad[0], quad[1], quad[2]],
+                        _ => quad.to_vec(),
+                    };
+                    let corners: Vec<String> = corners
+                        .iter()
+                        .map(|k| format!("{}//{}", first + k, first_normal + k))
+                        .collect();
+                    self.text += &format!("f {}\n", corners.join(" "));
+                }
+            }
+        }
+    }
+
+    /// A small open box holding every material model tessera renders: Lambertian walls (one
+    /// with an sRGB `map_Kd`), a glossy floor whose `Kd` is that texture too, a mirror, a glass
+    /// sphere with smooth normals, a cut-out panel whose `map_d` has opaque, clear and partly
+    /// clear texels, a veil of constant opacity `d 0.6`, and two emitters of different colour and
+    /// power (so the light samplers' choices differ). The panel and the veil stand where the
+    /// ceiling light reaches the side the camera sees and cover much of the film: a cut-out's
+    /// pass or stop is a coin toss, and only many of them make a small change to it show.
+    fn every_material() -> Scene {
+        let mtl = "newmtl white\nKd 0.7 0.7 0.7\n\
+                   newmtl red\nKd 0.6 0.1 0.1\n\
+                   newmtl green\nKd 0.1 0.6 0.1\n\
+                   newmtl checker\nmap_Kd checker.png\n\
+                   newmtl floor\nKd 0.5 0.5 0.5\nKs 0.4 0.4 0.4\nNs 80\nmap_Kd -s 2 2 checker.png\nillum 2\n\
+                   newmtl mirror\nKd 0.1 0.1 0.1\nKs 0.8 0.8 0.8\nillum 5\n\
+                   newmtl glass\nNi 1.5\nTf 0.9 0.95 1\nillum 7\n\
+                   newmtl board\nKd 0.8 0.3 0.2\nmap_d holes.png\n\
+                   newmtl veil\nKd 0.2 0.3 0.8\nd 0.6\n\
+                   newmtl light\nKd 0 0 0\nKe 12 12 10\n\
+                   newmtl lamp\nKd 0 0 0\nKe 1 3 6\n";
+        let mut obj = Obj::default();
+        obj.text += "mtllib m.mtl\n";
+        let square = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        obj.usemtl("white");
+        obj.face(
+            &[
+                [-1.0, 2.0, -1.0],
+                [-1.0, 2.0, 1.0],
+                [1.0, 2.0, 1.0],
+                [1.0, 2.0, -1.0],
+            ],
+            None,
+        );
+        obj.usemtl("red");
+        obj.face(
+            &[
+                [1.0, 0.0, -1.0],
+                [1.0, 2.0, -1.0],
+                [1.0, 2.0, 1.0],
+                [1.0, 0.0, 1.0],
+            ],
+            None,
+        );
+        obj.usemtl("green");
+        obj.face(
+            &[
+                [-1.0, 0.0, -1.0],
+                [-1.0, 0.0, 1.0],
+                [-1.0, 2.0, 1.0],
+                [-1.0, 2.0, -1.0],
+            ],
+            None,
+        );
+        obj.usemtl("checker");
+        obj.face(
+            &[
+                [-1.0, 0.0, 1.0],
+                [1.0, 0.0, 1.0],
+                [1.0, 2.0, 1.0],
+                [-1.0, 2.0, 1.0],
+            ],
+            Some(&[[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [0.0, 3.0]]),
+        );
+        obj.usemtl("floor");
+        obj.face(
+            &[
+                [-1.0, 0.0, -1.0],
+                [1.0, 0.0, -1.0],
+                [1.0, 0.0, 1.0],
+                [-1.0, 0.0, 1.0],
+            ],
+            Some(&square),
+        );
+        obj.usemtl("mirror");
+        obj.face(
+            &[
+                [-0.99, 0.2, -0.3],
+                [-0.99, 0.2, 0.8],
+                [-0.99, 1.5, 0.8],
+                [-0.99, 1.5, -0.3],
+            ],
+            None,
+        );
+        obj.usemtl("glass");
+        obj.sphere([0.35, 0.4, 0.2], 0.4, 6, 10);
+        obj.usemtl("board");
+        obj.face(
+            &[
+                [-0.9, 0.05, -0.1],
+                [0.0, 0.05, -0.1],
+                [0.0, 1.3, -0.1],
+                [-0.9, 1.3, -0.1],
+            ],
+            Some(&square),
+        );
+        obj.usemtl("veil");
+        obj.face(
+            &[
+                [-0.3, 0.9, 0.4],
+                [0.9, 0.9, 0.4],
+                [0.9, 1.8, 0.4],
+                [-0.3, 1.8, 0.4],
+            ],
+            None,
+        );
+        obj.usemtl("light");
+        obj.face(
+            &[
+                [-0.3, 1.99, -0.3],
+                [0.3, 1.99, -0.3],
+                [0.3, 1.99, 0.3],
+                [-0.3, 1.99, 0.3],
+            ],
+            None,
+        );
+        obj.usemtl("lamp");
+        obj.face(
+            &[
+                [0.99, 1.2, 0.0],
+                [0.99, 1.2, 0.5],
+                [0.99, 1.6, 0.5],
+                [0.99, 1.6, 0.0],
+            ],
+            None,
+        );
+        // sRGB colours, and an alpha mask in diagonal stripes: opaque, clear, and two partly
+        // clear (where a ray's pass is a coin toss, which the cut-out test decides).
+        let checker: Vec<[u8; 4]> = (0..16)
+            .map(|i| {
+                if (i + i / 4) % 2 == 0 {
+                    [230, 200, 40, 255]
+                } else {
+                    [30, 60, 200, 255]
+                }
+            })
+            .collect();
+        let holes: Vec<[u8; 4]> = (0..16)
+            .map(|i| [255, 255, 255, [255, 0, 96, 192][(i + i / 4) % 4]])
+            .collect();
+        let toml = "[camera]\neye = [0.0, 1.0, -3.4]\ntarget = [0.0, 0.9, 0.0]\n\
+                    up = [0.0, 1.0, 0.0]\nvfov = 40.0\n[film]\nwidth = 32\nheight = 32\n\
+                    [[mesh]]\nobj = \"s.obj\"\n";
+        let files = [
+            ("scene.toml", toml.as_bytes().to_vec()),
+            ("s.obj", obj.text.into_bytes()),
+            ("m.mtl", mtl.as_bytes().to_vec()),
+            ("checker.png", png(4, 4, &checker)),
+            ("holes.png", png(4, 4, &holes)),
+        ];
+        let bundle = tessera_job::Bundle {
+            name: "every-material".into(),
+            scene_file: "scene.toml".into(),
+            files: files.into_iter().map(|(n, b)| (n.to_string(), b)).collect(),
+        };
+        let scene = Scene::load(&bundle).unwrap();
+        assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+        scene
+    }
+
+    /// [`the_estimator_version_pins_the_bits`] for what the Lambertian Cornell box cannot
+    /// reach: every BSDF model, textures, both kinds of cut-out, emitters found directly and
+    /// after Dirac bounces, MIS on and off (bounded and not), every light sampler and both
+    /// samplers, over the whole film of [`every_material`]. Each of these changes, tried once,
+    /// failed it: `× 1.0001` on the GGX lobe, on glass's refracted weight, on the mirror's
+    /// weight, on a texture's colour, on a cut-out's opacity (texture and constant) and its
+    /// stop threshold, on the power heuristic and on the BSDF-side MIS density. If it fails,
+    /// bump `ESTIMATOR_VERSION` and pin both digests anew.
+    #[test]
+    fn the_estimator_version_pins_the_bits_of_every_material() {
+        use crate::material::{Param, Surface};
+        use sha2::{Digest, Sha256};
+        let scene = every_material();
+        // The exhaustive match makes a new model a compile error here until the scene has it.
+        let mut models = [false; 4];
+        for m in &scene.materials {
+            models[match m.surface {
+                Surface::Diffuse { .. } => 0,
+                Surface::Glossy { .. } => 1,
+                Surface::Mirror { .. } => 2,
+                Surface::Dielectric { .. } => 3,
+            }] = true;
+        }
+        assert_eq!(models, [true; 4], "every model in the scene");
+        assert!(scene.materials.iter().any(|m| matches!(
+            m.surface,
+            Surface::Glossy {
+                kd: Param::Texture(_),
+                ..
+            }
+        )));
+        assert!(
+            scene
+                .materials
+                .iter()
+                .any(|m| matches!(m.cutout, Some((_, Some(_)))))
+        );
+        assert!(
+            scene
+                .materials
+                .iter()
+                .any(|m| m.cutout == Some((0.6, None)))
+        );
+        assert!(scene.emitters.len() == 4 && scene.has_cutouts);
+        let tile = Tile {
+            x: 0,
+            y: 0,
+            width: scene.width,
+            height: scene.height,
+        };
+        let mut h = Sha256::new();
+        for &light_sampler in LightSamplerKind::ALL {
+            for &sampler in SamplerKind::ALL {
+                for (max_depth, mis) in [
+                    (None, true),
+                    (Some(3), true),
+                    (None, false),
+                    (Some(3), false),
+                ] {
+                    let s = RenderSettings {
+                        spp: 4,
+                        seed: 3,
+                        light_sampler,
+                        sampler,
+                        max_depth,
+                        mis,
+                    };
+                    let lights = LightSamplers::new(s.light_sampler, &scene.emitters);
+                    let sums =
+                        render_tile(&scene, &lights, &s, &tile, 0..4, &mut PathStats::default());
+                    h.update(tessera_job::sums::encode_sums(&sums));
+                }
+            }
+        }
+        let digest: String = h.finalize()[..8]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(
+            (tessera_job::ESTIMATOR_VERSION, digest.as_str()),
+            (5, "d1583f938f368fad"),
+            "the estimator's output changed: bump ESTIMATOR_VERSION and pin the new digest"
+        );
+    }
 }
