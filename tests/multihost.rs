@@ -4,8 +4,10 @@
 //! 5 % of another worker's packets dropped (iptables `statistic`), the third behind a relay that
 //! delays every chunk 100 ms. The final EXR is byte-identical to `tessera render`.
 //!
-//! Needs root (network namespaces, veth pairs, a bridge, iptables); CI runs as root. Elsewhere
-//! it says why it cannot run and passes without testing anything.
+//! Needs root (network namespaces, veth pairs, a bridge, iptables); CI runs as root. Under
+//! `CI=true` a machine that cannot run it fails it, naming what is missing: a CI image that lost
+//! root or iptables would otherwise turn the test into a silent pass. Elsewhere it says why it
+//! cannot run and passes without testing anything.
 
 mod common;
 
@@ -150,16 +152,51 @@ fn samples_done(c: &Proc, at_least: u64) {
     );
 }
 
+/// Whether `program ARGS` runs and succeeds.
+fn runs(program: &str, args: &[&str]) -> bool {
+    Command::new(program)
+        .args(args)
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+/// What this machine lacks to run the test, in words (empty: nothing).
+fn missing() -> Vec<&'static str> {
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| o.stdout == b"0\n");
+    [
+        (root, "root (uid 0)"),
+        (runs("ip", &["-V"]), "iproute2 (`ip`)"),
+        (runs("iptables", &["--version"]), "iptables"),
+    ]
+    .into_iter()
+    .filter(|(present, _)| !present)
+    .map(|(_, what)| what)
+    .collect()
+}
+
+/// The test cannot run here (`why`): a failure under `CI=true`, where the machine is meant to
+/// run it; a message and a pass elsewhere.
+fn cannot_run(why: &str) {
+    let needs = "a farm across network namespaces needs root, iproute2 and iptables";
+    if std::env::var("CI").as_deref() == Ok("true") {
+        panic!("CI=true, but {needs}: {why}");
+    }
+    eprintln!("SKIPPED: {needs}: {why}");
+}
+
 #[test]
 fn a_farm_across_namespaces_survives_faults_and_gives_the_same_bytes() {
-    let root = Command::new("id").arg("-u").output().unwrap().stdout == b"0\n";
-    let iptables = Command::new("iptables").arg("--version").output().is_ok();
-    let net = if root && iptables { Net::new(4) } else { None };
-    let Some(net) = net else {
-        eprintln!(
-            "SKIPPED: a farm across network namespaces needs root, iproute2 and iptables (root: {root}, iptables: {iptables})"
+    let missing = missing();
+    if !missing.is_empty() {
+        return cannot_run(&format!("missing {}", missing.join(", ")));
+    }
+    let Some(net) = Net::new(4) else {
+        return cannot_run(
+            "`ip link add … type bridge` failed (no CAP_NET_ADMIN in this network namespace?)",
         );
-        return;
     };
     let dir = TempDir::new("multihost");
     self_signed_tls(dir.path(), &["10.77.0.10", "10.77.0.1"]);
