@@ -23,7 +23,15 @@ pub enum ExrError {
 }
 
 /// Write `path` atomically: `write` fills a temporary file beside it, which is flushed,
-/// fsynced and renamed over `path`; then the folder is fsynced so the rename is durable.
+/// fsynced and renamed over `path`; then the folder is fsynced so the rename is durable. A
+/// reader sees the old content or the whole new one, never a part.
+///
+/// The temporary's name is [`tempfile`]'s, random and created exclusively (`O_EXCL`): writers of
+/// one target in different threads or processes each get their own, so they never write into
+/// each other's file (a name made of the process id alone was shared by a process's threads).
+/// The last rename wins. It is created with the mode [`File::create`] gives (0666 less the
+/// umask) rather than tempfile's 0600, so outputs stay as readable as before; `write` may set
+/// other permissions through [`BufWriter::get_ref`]. On an error the temporary is removed.
 pub fn write_atomically(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
@@ -35,28 +43,27 @@ pub fn write_atomically(
     let name = path
         .file_name()
         .ok_or_else(|| std::io::Error::other("the output path names no file"))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut w = BufWriter::new(File::create(&tmp)?);
-        write(&mut w)?;
-        w.flush()?;
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        drop(file);
-        std::fs::rename(&tmp, path)?;
-        if let Ok(d) = File::open(&dir) {
-            let _ = d.sync_all();
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+    let mut builder = tempfile::Builder::new();
+    let prefix = format!(".{}.", name.to_string_lossy());
+    builder.prefix(&prefix).suffix(".tmp");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
     }
-    result
+    // The file, and the path that removes it when dropped (on every early return below).
+    let (file, tmp) = builder.tempfile_in(&dir)?.into_parts();
+    let mut w = BufWriter::new(file);
+    write(&mut w)?;
+    w.flush()?;
+    let file = w.into_inner().map_err(|e| e.into_error())?;
+    file.sync_all()?;
+    drop(file);
+    tmp.persist(path).map_err(|e| e.error)?;
+    if let Ok(d) = File::open(&dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
 }
 
 /// Which job wrote an image, and how far it had come: kept in the EXR's header (one text
@@ -252,6 +259,101 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(leftovers.len(), 1, "{leftovers:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The names of the files in `dir`.
+    fn files_in(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
+    /// Two threads of one process writing one target at once: each has a temporary of its own
+    /// (with one name per process, the second rename found the first's temporary gone, and the
+    /// content could interleave), both succeed, and the target is one of the two contents whole.
+    #[test]
+    fn two_threads_writing_one_target_at_once_both_succeed() {
+        let dir = std::env::temp_dir().join(format!("tessera-atomic-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("out.bin");
+        let contents: [Vec<u8>; 2] = [vec![b'a'; 1 << 20], vec![b'b'; 3 << 19]];
+        for round in 0..20 {
+            // Both temporaries exist before either writes a byte or is renamed.
+            let both_open = std::sync::Barrier::new(2);
+            std::thread::scope(|s| {
+                let writers: Vec<_> = contents
+                    .iter()
+                    .map(|bytes| {
+                        let (path, both_open) = (&path, &both_open);
+                        s.spawn(move || {
+                            write_atomically(path, |w| {
+                                both_open.wait();
+                                for chunk in bytes.chunks(4096) {
+                                    w.write_all(chunk)?;
+                                }
+                                Ok(())
+                            })
+                        })
+                    })
+                    .collect();
+                for w in writers {
+                    w.join()
+                        .unwrap()
+                        .unwrap_or_else(|e| panic!("round {round}: {e}"));
+                }
+            });
+            let got = std::fs::read(&path).unwrap();
+            assert!(
+                contents.contains(&got),
+                "round {round}: {} bytes, not one of the two contents",
+                got.len()
+            );
+            assert_eq!(
+                files_in(&dir),
+                ["out.bin"],
+                "round {round}: temporaries left"
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A failed write leaves the target as it was and no temporary; a new file gets the mode
+    /// `File::create` gives (not tempfile's owner-only 0600), and a writer may set its own.
+    #[test]
+    fn a_failed_write_changes_nothing_and_modes_are_kept() {
+        let dir = std::env::temp_dir().join(format!("tessera-atomic-mode-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("out.txt");
+        write_atomically(&path, |w| w.write_all(b"old")).unwrap();
+        let e = write_atomically(&path, |w| {
+            w.write_all(b"half")?;
+            Err(std::io::Error::other("disk on fire"))
+        })
+        .unwrap_err();
+        assert_eq!(e.to_string(), "disk on fire");
+        assert_eq!(std::fs::read(&path).unwrap(), b"old");
+        assert_eq!(files_in(&dir), ["out.txt"]);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+            let plain = dir.join("plain");
+            File::create(&plain).unwrap();
+            assert_eq!(mode(&path), mode(&plain), "the mode File::create gives");
+            std::fs::remove_file(&plain).unwrap();
+            let secret = dir.join("secret");
+            write_atomically(&secret, |w| {
+                w.get_ref()
+                    .set_permissions(std::fs::Permissions::from_mode(0o600))?;
+                w.write_all(b"token")
+            })
+            .unwrap();
+            assert_eq!(mode(&secret), 0o600);
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
