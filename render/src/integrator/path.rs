@@ -224,11 +224,6 @@ pub fn radiance_with(
                     visibility, scene, lights, &sp, &bsdf, wo_local, mis, u_light, u_point, stats,
                 );
         }
-        // Without MIS the next vertex counts only what it reflects, so a path of max_depth
-        // segments is complete; with MIS, or after a Dirac bounce, its emission counts too.
-        if path.depth + 1 > max_depth {
-            break;
-        }
 
         // Sample the BSDF for the continuation: β *= f_r |cosθ| / pdf.
         let lobe = if bsdf.chooses_a_lobe() {
@@ -239,8 +234,11 @@ pub fn radiance_with(
         let Some(bs) = bsdf.sample(wo_local, lobe, u_bsdf) else {
             break;
         };
+        // `path.depth < max_depth` here (the check after the emission above ended the path
+        // otherwise), so the continuation's segment is at most the last one. Traced, it adds only
+        // the emission it finds: without MIS that counts only after a Dirac bounce, so after a
+        // smooth one the path is complete.
         if path.depth + 1 == max_depth && !mis && !bs.delta {
-            // The last segment's emission would not count: nothing to trace.
             break;
         }
         let wi = sp.frame.to_world(bs.wi).normalize();
