@@ -8,7 +8,7 @@
 //! split by whether the blocking triangle shares a vertex with the triangle the ray starts on.
 //!
 //! ```sh
-//! cargo run --release -p tessera-render --example shadow_audit -- SCENE.toml [SPP] [MAX_DEPTH]
+//! cargo run --release -p tessera-render --features testing --example shadow_audit -- SCENE.toml [SPP] [MAX_DEPTH]
 //! ```
 
 use std::sync::atomic::{AtomicU64, Ordering};

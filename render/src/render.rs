@@ -8,13 +8,15 @@ use glam::Vec3A;
 use rayon::prelude::*;
 use tessera_job::{Film, PathStats, PixelSum, RenderSettings, Tile, plan_tiles};
 
-use crate::integrator::{self, Visibility};
+use crate::integrator;
+#[cfg(any(test, feature = "testing"))]
+use crate::integrator::Visibility;
 use crate::light::LightSamplers;
 use crate::sampler::Sampler;
 use crate::scene::Scene;
 
 /// An estimator of the radiance along a camera ray: [`integrator::radiance`], or the
-/// reference [`integrator::simple::radiance`].
+/// reference `integrator::simple::radiance` (tests only).
 pub trait Estimator:
     Fn(&Scene, &LightSamplers, &RenderSettings, Vec3A, Vec3A, &mut Sampler, &mut PathStats) -> Vec3A
     + Sync
@@ -175,6 +177,7 @@ pub fn directly_visible_emitter_mask(scene: &Scene) -> Vec<bool> {
 
 /// Sums over samples of one region of the image (see [`paired_difference`]), in the mean of
 /// the three channels.
+#[cfg(any(test, feature = "testing"))]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PairedSums {
     pub samples: u64,
@@ -185,6 +188,7 @@ pub struct PairedSums {
     pub diff_sq: f64,
 }
 
+#[cfg(any(test, feature = "testing"))]
 impl PairedSums {
     fn add(&mut self, o: &PairedSums) {
         self.samples += o.samples;
@@ -211,7 +215,9 @@ impl PairedSums {
 /// tested by `first`, then by `second` — and sum the difference per region: the material the
 /// sample's camera ray hits first (`None`: nothing). The paths are the same (a shadow ray's
 /// answer does not steer a path), so the difference is the visibility decisions alone, free of
-/// sampling noise between the two.
+/// sampling noise between the two. A measurement of visibility tests, not rendering: behind the
+/// `testing` feature.
+#[cfg(any(test, feature = "testing"))]
 pub fn paired_difference(
     scene: &Scene,
     settings: &RenderSettings,

@@ -337,7 +337,9 @@ fn ploc(count: usize, aabb: impl Fn(usize) -> Aabb, params: &BvhBuildParams) -> 
     bvh2
 }
 
-/// Brute force over every triangle: the reference the BVH is tested against.
+/// Brute force over every triangle: the reference the BVH is tested against (a test oracle:
+/// behind the `testing` feature).
+#[cfg(any(test, feature = "testing"))]
 pub fn closest_brute_force(
     tris: &[Triangle],
     origin: Vec3A,

@@ -223,7 +223,8 @@ impl Material {
     }
 
     /// `Kd` if the material is Lambertian and untextured (the reference integrator renders
-    /// only these).
+    /// only these; a test oracle, behind the `testing` feature).
+    #[cfg(any(test, feature = "testing"))]
     pub fn lambertian_kd(&self) -> Option<Vec3A> {
         match (&self.surface, &self.cutout) {
             (
