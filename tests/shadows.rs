@@ -14,7 +14,7 @@ use std::fmt::Write as _;
 use common::*;
 use tessera_job::{RenderSettings, SamplerKind};
 use tessera_render::Scene;
-use tessera_render::integrator::visibility::NormalOffsetVisibility;
+use tessera_render::integrator::visibility_reference::NormalOffsetVisibility;
 use tessera_render::integrator::{BvhVisibility, ExactVisibility};
 use tessera_render::render::paired_difference;
 

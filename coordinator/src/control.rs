@@ -36,7 +36,7 @@ pub(crate) fn job_info(farm: &Farm, index: usize) -> JobInfo {
         (l.samples_per_second(), l.state.holders() as u32)
     });
     JobInfo {
-        job_id: r.id.clone(),
+        job_id: r.id.to_string(),
         name: r.name.clone(),
         state: job.state_name().to_string(),
         priority: r.priority,

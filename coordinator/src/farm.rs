@@ -44,12 +44,47 @@ pub enum Phase {
     Done,
 }
 
+/// A job's id: the hex of its identity's hash ([`JobSpec::queued_id`]). People read and type
+/// its first 12 digits; commands accept any unique prefix ([`Farm::find`]).
+#[derive(Clone, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
+pub struct JobId(String);
+
+impl JobId {
+    /// The id of the job `spec` describes.
+    pub fn of(spec: &JobSpec) -> JobId {
+        JobId(spec.queued_id())
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for JobId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Maps keyed by id are looked up by the id's text (a request's).
+impl std::borrow::Borrow<str> for JobId {
+    fn borrow(&self) -> &str {
+        &self.0
+    }
+}
+
+impl AsRef<std::path::Path> for JobId {
+    fn as_ref(&self) -> &std::path::Path {
+        std::path::Path::new(&self.0)
+    }
+}
+
 /// What the queue keeps of a job (the queue file holds one a job; the rest of a job is in its
 /// folder).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct JobRecord {
-    /// The job's identity (hex).
-    pub id: String,
+    pub id: JobId,
     pub name: String,
     pub priority: i32,
     pub phase: Phase,
@@ -213,7 +248,7 @@ pub struct Farm {
     next_worker: u64,
     jobs: Vec<FarmJob>,
     /// A job's index in `jobs` by its id (jobs are never removed, so indices hold).
-    by_id: HashMap<String, usize>,
+    by_id: HashMap<JobId, usize>,
     events: Vec<Event>,
     /// The counters of jobs no longer live (so that the farm's totals never go back).
     retired: JobCounters,
@@ -288,7 +323,7 @@ impl Farm {
             return Ok(i);
         }
         let matches: Vec<usize> = (0..self.jobs.len())
-            .filter(|i| !id.is_empty() && self.jobs[*i].record.id.starts_with(id))
+            .filter(|i| !id.is_empty() && self.jobs[*i].record.id.as_str().starts_with(id))
             .collect();
         match matches[..] {
             [i] => Ok(i),
@@ -505,7 +540,7 @@ impl Farm {
                         .lease_with(worker, samples_per_second, in_hand, now, backups)?;
                 if !out.batches.is_empty() {
                     return Ok(FarmLease {
-                        job_id: job.record.id.clone(),
+                        job_id: job.record.id.to_string(),
                         batches: out.batches,
                         done: false,
                     });
@@ -532,7 +567,7 @@ impl Farm {
         now: Instant,
     ) -> Result<SubmitOutcome, RequestError> {
         self.touch(worker, now)?;
-        let Some(index) = self.jobs.iter().position(|j| j.record.id == job_id) else {
+        let Some(&index) = self.by_id.get(job_id) else {
             return Err(RequestError::NoSuchJob(job_id.chars().take(80).collect()));
         };
         let job = &mut self.jobs[index];
@@ -679,7 +714,7 @@ mod tests {
         };
         FarmJob {
             record: JobRecord {
-                id: id.into(),
+                id: JobId(id.into()),
                 name: id.into(),
                 priority,
                 phase: Phase::Active,

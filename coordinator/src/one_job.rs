@@ -113,7 +113,7 @@ pub async fn run(
         (None, None) => unreachable!("a job is live until it ends"),
     };
     Ok(JobSummary {
-        job_id: job.record.id.clone(),
+        job_id: job.record.id.to_string(),
         complete: ended == Ended::Drained,
         seconds: seconds.as_secs_f64(),
         resumed_batches: job.resumed_batches,
@@ -187,7 +187,7 @@ fn already_complete(mut job: FarmJob, samples: u64) -> Result<JobSummary, Coordi
         Journal::remove(dir)?;
     }
     Ok(JobSummary {
-        job_id: job.record.id.clone(),
+        job_id: job.record.id.to_string(),
         complete: true,
         seconds: 0.0,
         resumed_batches: 0,

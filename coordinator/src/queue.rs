@@ -33,7 +33,7 @@ use tessera_proto::SubmitJobRequest;
 use crate::bundles::BundleServer;
 use crate::error::{CoordinatorError, QueueError};
 use crate::events::{Event, Events};
-use crate::farm::{Farm, FarmJob, JobRecord, LiveJob, Phase};
+use crate::farm::{Farm, FarmJob, JobId, JobRecord, LiveJob, Phase};
 use crate::files::JobFiles;
 use crate::job::JobState;
 use crate::journal::{Durable, Journal, JournalWriter};
@@ -191,7 +191,7 @@ impl Queue {
         admission: Admission,
     ) -> Result<FarmJob, CoordinatorError> {
         let Checked { bundle, spec, name } = checked;
-        let id = spec.queued_id();
+        let id = JobId::of(&spec);
         let settings = spec.settings;
         let mut plan = Plan::new(
             spec.width,
@@ -227,7 +227,7 @@ impl Queue {
                 record.id
             )));
         }
-        let wire = wire_job(&spec, id.clone());
+        let wire = wire_job(&spec, id.to_string());
         let bundle = Arc::new(BundleServer::new(bundle, self.chunk_bytes));
         Ok(FarmJob {
             record,
@@ -285,12 +285,12 @@ impl Queue {
         let queue = self.clone();
         let opened = tokio::task::spawn_blocking(move || {
             let checked = queue.check(&request)?;
-            let id = checked.spec.queued_id();
-            if let Ok(i) = queue.farm.lock().expect("farm lock").find(&id) {
+            let id = JobId::of(&checked.spec);
+            if let Ok(i) = queue.farm.lock().expect("farm lock").find(id.as_str()) {
                 return Ok::<_, QueueError>(Err(i));
             }
             // The submission first, then the journal, then the queue file that names it.
-            let dir = queue.job_dir(&id)?;
+            let dir = queue.job_dir(id.as_str())?;
             std::fs::create_dir_all(&dir)
                 .and_then(|()| {
                     exr::write_atomically(&dir.join("job.pb"), |w| {
@@ -318,7 +318,7 @@ impl Queue {
     pub(crate) fn admit(&self, job: FarmJob) -> Result<usize, CoordinatorError> {
         let mut farm = self.farm.lock().expect("farm lock");
         let event = Event::JobQueued {
-            job_id: job.record.id.clone(),
+            job_id: job.record.id.to_string(),
             name: job.record.name.clone(),
             priority: job.record.priority,
         };
@@ -349,7 +349,7 @@ impl Queue {
             match action {
                 _ if finished => {
                     return Err(QueueError::Ended {
-                        id: job.record.id.clone(),
+                        id: job.record.id.to_string(),
                         state: job.state_name(),
                     });
                 }
@@ -366,7 +366,7 @@ impl Queue {
             (
                 i,
                 Event::JobChanged {
-                    job_id: job.record.id.clone(),
+                    job_id: job.record.id.to_string(),
                     name: job.record.name.clone(),
                     change: what,
                 },
@@ -434,7 +434,7 @@ impl Queue {
             farm.jobs()
                 .iter()
                 .filter(|j| j.live.is_some())
-                .filter_map(|j| self.read_request(&j.record.id).ok())
+                .filter_map(|j| self.read_request(j.record.id.as_str()).ok())
                 .filter_map(|r| r.manifest)
                 .flat_map(|m| m.files.into_iter().flat_map(|f| f.chunks))
                 .map(|h| hex(&h))
@@ -474,11 +474,11 @@ impl Queue {
             return if final_image.is_file() {
                 Ok((final_image, false))
             } else {
-                Err(QueueError::NoImage(job_id))
+                Err(QueueError::NoImage(job_id.to_string()))
             };
         };
         if current.stamp.samples == 0 {
-            return Err(QueueError::NoSampleYet(job_id));
+            return Err(QueueError::NoSampleYet(job_id.to_string()));
         }
         let n = self.fetches.fetch_add(1, Ordering::Relaxed);
         let folder = final_image
@@ -521,7 +521,7 @@ impl Queue {
                 )
             };
             (self.events)(Event::JobDone {
-                job_id: id,
+                job_id: id.to_string(),
                 name,
                 samples,
                 seconds: started.elapsed().as_secs_f64(),

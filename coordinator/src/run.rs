@@ -9,7 +9,7 @@ use tokio::net::TcpListener;
 
 use crate::error::CoordinatorError;
 use crate::events::Event;
-use crate::farm::{Farm, FarmJob, JobRecord, Phase};
+use crate::farm::{Farm, FarmJob, JobId, JobRecord, Phase};
 use crate::files::JobFiles;
 use crate::queue::{Admission, QUEUE_FILE, Queue, ServiceConfig};
 use crate::{control, dashboard, grpc, output};
@@ -33,7 +33,7 @@ pub(crate) enum Ended {
 }
 
 /// A progress event for each live job whose samples moved since the last (`reported`).
-fn progress(farm: &Farm, reported: &mut std::collections::HashMap<String, u64>) -> Vec<Event> {
+fn progress(farm: &Farm, reported: &mut std::collections::HashMap<JobId, u64>) -> Vec<Event> {
     let mut out = Vec::new();
     for j in farm.jobs() {
         let Some(live) = &j.live else { continue };
@@ -42,7 +42,7 @@ fn progress(farm: &Farm, reported: &mut std::collections::HashMap<String, u64>) 
             continue;
         }
         out.push(Event::JobProgress {
-            job_id: j.record.id.clone(),
+            job_id: j.record.id.to_string(),
             name: j.record.name.clone(),
             samples_done: done,
             total: live.state.total_samples(),
@@ -69,7 +69,7 @@ fn reopen(queue: &Queue, store: &std::path::Path) -> Result<(), CoordinatorError
         let job = match record.phase {
             Phase::Done | Phase::Cancelled => FarmJob::ended(record, files),
             Phase::Active | Phase::Paused => {
-                let id = record.id.clone();
+                let id = record.id.to_string();
                 let admission = Admission {
                     seq: record.seq,
                     record: Some(record),
@@ -159,7 +159,7 @@ pub(crate) async fn serve(
     let mut tick = tokio::time::interval(Duration::from_millis(250));
     let mut next_checkpoint = config.checkpoint.map(|every| Instant::now() + every);
     let mut next_progress = Instant::now() + PROGRESS_EVERY;
-    let mut reported: std::collections::HashMap<String, u64> = Default::default();
+    let mut reported: std::collections::HashMap<JobId, u64> = Default::default();
     let outcome: Result<Ended, CoordinatorError> = loop {
         if let Some(e) = failure.lock().expect("failure lock").clone() {
             break Err(CoordinatorError::Persistence(e));
@@ -234,7 +234,7 @@ fn listening(queue: &Queue, address: std::net::SocketAddr) -> Event {
             job_id: farm
                 .jobs()
                 .first()
-                .map(|j| j.record.id.clone())
+                .map(|j| j.record.id.to_string())
                 .unwrap_or_default(),
         },
     }

@@ -192,7 +192,7 @@ async fn status_stream(State(d): State<Dashboard>) -> Response {
 async fn job_stream(State(d): State<Dashboard>, Path(id): Path<String>) -> Response {
     let found = {
         let farm = d.queue.farm.lock().expect("farm lock");
-        farm.find(&id).map(|i| farm.job(i).record.id.clone())
+        farm.find(&id).map(|i| farm.job(i).record.id.to_string())
     };
     match found {
         Ok(id) => views::job_stream(d.queue.clone(), d.errors.clone(), id).into_response(),

@@ -301,7 +301,7 @@ pub(crate) async fn sample_errors(queue: Arc<Queue>, history: Arc<ErrorHistory>)
                 .filter_map(|j| {
                     j.live.as_ref().map(|l| {
                         (
-                            j.record.id.clone(),
+                            j.record.id.to_string(),
                             l.state.film().clone(),
                             l.tile_versions.clone(),
                         )

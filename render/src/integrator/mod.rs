@@ -11,8 +11,12 @@ pub mod roulette;
 pub mod simple;
 pub mod surface;
 pub mod visibility;
+// The visibility term's test oracles: compiled for tests and investigations only (the `testing`
+// feature), so the shipped estimator carries none of them.
+#[cfg(any(test, feature = "testing"))]
+pub mod visibility_reference;
 
 pub use path::{radiance, radiance_with};
-#[cfg(any(test, feature = "testing"))]
-pub use visibility::ExactVisibility;
 pub use visibility::{BvhVisibility, Visibility};
+#[cfg(any(test, feature = "testing"))]
+pub use visibility_reference::ExactVisibility;
