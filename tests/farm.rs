@@ -180,7 +180,10 @@ fn a_duplicate_result_is_dropped_and_counted() {
     rt.block_on(async {
         let mut client = CoordinatorClient::connect(url.clone()).await.unwrap();
         let id = join(&mut client, "twice").await;
-        loop {
+        // Until a reply says the job is done: the coordinator stops once every worker it knows
+        // has been told so, and this one is told by that reply.
+        let mut job_done = false;
+        while !job_done {
             let lease = ask_lease(&mut client, &id, 1e9).await;
             if lease.job_done || lease.batches.is_empty() {
                 break;
@@ -192,7 +195,8 @@ fn a_duplicate_result_is_dropped_and_counted() {
                 };
                 let first = client.submit(req.clone()).await.unwrap().into_inner();
                 assert_eq!(first.merged, [true]);
-                if !first.job_done {
+                job_done = first.job_done;
+                if !job_done {
                     let again = client.submit(req).await.unwrap().into_inner();
                     assert_eq!(again.merged, [false], "a duplicate must be dropped");
                 }
