@@ -309,20 +309,29 @@ mod tests {
     /// The bits the estimator renders for a small job, per [`tessera_job::ESTIMATOR_VERSION`].
     /// If this fails, the estimator's output changed: bump `ESTIMATOR_VERSION` (so journals and
     /// workers of the old one are refused) and put the new version and digest here.
-    #[test]
-    fn the_estimator_version_pins_the_bits() {
+    /// The first 8 bytes (hex) of a SHA-256 of the sums `scene` renders in `tile`, samples
+    /// 0..4, under each of `settings` in turn.
+    fn digest(
+        scene: &Scene,
+        tile: &Tile,
+        settings: impl IntoIterator<Item = RenderSettings>,
+    ) -> String {
         use sha2::{Digest, Sha256};
-        let scene = cornell();
         let mut h = Sha256::new();
-        for s in variants() {
+        for s in settings {
             let lights = LightSamplers::new(s.light_sampler, &scene.emitters);
-            let sums = render_tile(&scene, &lights, &s, &TILE, 0..4, &mut PathStats::default());
+            let sums = render_tile(scene, &lights, &s, tile, 0..4, &mut PathStats::default());
             h.update(tessera_job::sums::encode_sums(&sums));
         }
-        let digest: String = h.finalize()[..8]
+        h.finalize()[..8]
             .iter()
             .map(|b| format!("{b:02x}"))
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn the_estimator_version_pins_the_bits() {
+        let digest = digest(&cornell(), &TILE, variants());
         assert_eq!(
             (tessera_job::ESTIMATOR_VERSION, digest.as_str()),
             (5, "eb57395948bc066e"),
@@ -588,7 +597,6 @@ mod tests {
     #[test]
     fn the_estimator_version_pins_the_bits_of_every_material() {
         use crate::material::{Param, Surface};
-        use sha2::{Digest, Sha256};
         let scene = every_material();
         // The exhaustive match makes a new model a compile error here until the scene has it.
         let mut models = [false; 4];
@@ -627,7 +635,7 @@ mod tests {
             width: scene.width,
             height: scene.height,
         };
-        let mut h = Sha256::new();
+        let mut settings = Vec::new();
         for &light_sampler in LightSamplerKind::ALL {
             for &sampler in SamplerKind::ALL {
                 for (max_depth, mis) in [
@@ -636,25 +644,18 @@ mod tests {
                     (None, false),
                     (Some(3), false),
                 ] {
-                    let s = RenderSettings {
+                    settings.push(RenderSettings {
                         spp: 4,
                         seed: 3,
                         light_sampler,
                         sampler,
                         max_depth,
                         mis,
-                    };
-                    let lights = LightSamplers::new(s.light_sampler, &scene.emitters);
-                    let sums =
-                        render_tile(&scene, &lights, &s, &tile, 0..4, &mut PathStats::default());
-                    h.update(tessera_job::sums::encode_sums(&sums));
+                    });
                 }
             }
         }
-        let digest: String = h.finalize()[..8]
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
+        let digest = digest(&scene, &tile, settings);
         assert_eq!(
             (tessera_job::ESTIMATOR_VERSION, digest.as_str()),
             (5, "d1583f938f368fad"),
