@@ -25,6 +25,11 @@ pub struct JobFiles {
 }
 
 impl JobFiles {
+    /// The journal's folder to remove once the job has ended: its journal, unless kept.
+    pub(crate) fn journal_to_remove(&self) -> Option<PathBuf> {
+        self.journal.clone().filter(|_| !self.keep_journal)
+    }
+
     /// A queued job's files, in its folder of the store.
     pub(crate) fn queued(job_dir: PathBuf) -> JobFiles {
         JobFiles {

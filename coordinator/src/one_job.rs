@@ -183,8 +183,8 @@ fn already_complete(mut job: FarmJob, samples: u64) -> Result<JobSummary, Coordi
     let total_samples = live.as_ref().map_or(0, |l| l.state.total_samples());
     // The journal's writer stops before its file goes.
     drop(live);
-    if let (false, Some(dir)) = (job.files.keep_journal, &job.files.journal) {
-        Journal::remove(dir)?;
+    if let Some(dir) = job.files.journal_to_remove() {
+        Journal::remove(&dir)?;
     }
     Ok(JobSummary {
         job_id: job.record.id.to_string(),

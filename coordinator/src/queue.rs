@@ -409,8 +409,7 @@ impl Queue {
         let (live, journal_dir) = {
             let mut farm = self.farm.lock().expect("farm lock");
             let live = farm.retire(index, ended);
-            let files = &farm.job(index).files;
-            (live, files.journal.clone().filter(|_| !files.keep_journal))
+            (live, farm.job(index).files.journal_to_remove())
         };
         // The journal's writer stops before its file goes.
         drop(live);
