@@ -15,7 +15,8 @@ pub struct CameraSpec {
     pub vfov: f32,
 }
 
-/// How a material reflects (what its MTL statements ask for; `scenes/README.md`).
+/// How a material reflects (what its MTL statements or its Mitsuba BSDF ask for;
+/// `scenes/README.md`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SurfaceModel {
     /// Lambertian: `Kd / π`.
@@ -27,6 +28,45 @@ pub enum SurfaceModel {
     /// A smooth dielectric of index of refraction `eta` (`Ni`) inside the front face: Fresnel
     /// reflection and refraction, the transmitted light filtered by `Tf` at each crossing.
     Dielectric { eta: f32 },
+    /// A conductor (Mitsuba's `conductor`, or `roughconductor` when `roughness` is given): the
+    /// Fresnel reflectance of the complex index of refraction `eta + i k` (relative to the
+    /// outside, per RGB channel), times `Ks` (`specular_reflectance`).
+    Conductor {
+        eta: Vec3A,
+        k: Vec3A,
+        roughness: Option<Roughness>,
+    },
+    /// Mitsuba's `plastic` (smooth coating) or `roughplastic` (`roughness` given): a diffuse
+    /// base of reflectance `Kd` under a dielectric coating of relative index `eta`, the
+    /// coating's specular reflection scaled by `Ks`; `nonlinear` is Mitsuba's parameter of
+    /// that name (the base's internal scattering changes its colour).
+    Plastic {
+        eta: f32,
+        nonlinear: bool,
+        roughness: Option<Roughness>,
+    },
+    /// Mitsuba's `roughdielectric`: a rough dielectric interface of relative index `eta`
+    /// (inside the front face), its reflection scaled by `Ks` and its transmission by `Tf`.
+    RoughDielectric { eta: f32, roughness: Roughness },
+    /// Mitsuba's `thindielectric`: a thin slab of index `eta` (a window pane): reflection
+    /// `R' = 2R / (1 + R)`, scaled by `Ks`, the rest passing straight through, scaled by `Tf`.
+    ThinDielectric { eta: f32 },
+}
+
+/// Which microfacet distribution a rough model uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MicrofacetDistribution {
+    Ggx,
+    Beckmann,
+}
+
+/// A rough model's microfacets: the distribution and its roughness along the shading frame's
+/// tangent (`alpha_u`) and bitangent (`alpha_v`), both > 0 (equal: isotropic).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Roughness {
+    pub distribution: MicrofacetDistribution,
+    pub alpha_u: f32,
+    pub alpha_v: f32,
 }
 
 /// A texture map a material refers to.
@@ -52,6 +92,9 @@ pub struct TextureRef {
 pub struct MaterialDesc {
     pub name: String,
     pub model: SurfaceModel,
+    /// Whether the back side reflects as the front does (every MTL material; Mitsuba's
+    /// `twosided`). False: Mitsuba's one-sided BSDFs, whose back side reflects nothing.
+    pub two_sided: bool,
     /// Diffuse reflectance; `map_kd`, where given, replaces it.
     pub kd: Vec3A,
     pub map_kd: Option<TextureRef>,
@@ -74,6 +117,7 @@ impl MaterialDesc {
         MaterialDesc {
             name: name.to_string(),
             model: SurfaceModel::Diffuse,
+            two_sided: true,
             kd,
             map_kd: None,
             ks: Vec3A::ZERO,

@@ -24,8 +24,9 @@ pub mod unfused;
 pub use animation::MAX_FRAMES;
 pub use config::{MAX_FILM_SIDE, MAX_PIXELS, MAX_TRIANGLES};
 pub use description::{
-    Animation, CameraSpec, EnvironmentDesc, EnvironmentRadiance, MaterialDesc, Mesh, NO_INDEX,
-    SceneDescription, SunDesc, SurfaceModel, TextureRef, is_degenerate,
+    Animation, CameraSpec, EnvironmentDesc, EnvironmentRadiance, MaterialDesc, Mesh,
+    MicrofacetDistribution, NO_INDEX, Roughness, SceneDescription, SunDesc, SurfaceModel,
+    TextureRef, is_degenerate,
 };
 pub use error::SceneError;
 pub use load::{MAX_TEXTURE_SIDE, load};

@@ -456,6 +456,7 @@ pub(crate) fn interpret(
     Ok(MaterialDesc {
         name: m.name.clone(),
         model,
+        two_sided: true,
         kd,
         map_kd: m.map_kd.clone(),
         ks,

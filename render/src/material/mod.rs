@@ -8,23 +8,34 @@
 //! - [`Bsdf::pdf`]: the density per steradian with which `sample` returns `wi`.
 //!
 //! A model lives in a module of its own (`diffuse.rs`, `glossy.rs`, `mirror.rs`,
-//! `dielectric.rs`); [`Bsdf`] is the one place that dispatches among them.
+//! `dielectric.rs`, and Mitsuba 3's models: `conductor.rs`, `rough_conductor.rs`, `plastic.rs`,
+//! `rough_plastic.rs`, `rough_dielectric.rs`, `thin_dielectric.rs`); [`Bsdf`] is the one place
+//! that dispatches among them.
+//!
+//! Mitsuba's `eval` returns `f_r cosθ` and names the directions the other way round (its `wi`
+//! is our `wo`, towards the camera); the models here return `f_r` alone.
 
 mod bsdf;
+mod conductor;
 mod dielectric;
 mod diffuse;
+pub mod fresnel;
 mod glossy;
 pub mod microfacet;
 mod mirror;
+mod rough_conductor;
 
 use glam::Vec3A;
 use tessera_scene::{MaterialDesc, SurfaceModel};
 
 pub use bsdf::{BsdfSample, BsdfValue, Frame, orthonormal_basis};
+pub use conductor::Conductor;
 pub use dielectric::{Dielectric, fresnel};
 pub use diffuse::{Diffuse, cosine_hemisphere};
 pub use glossy::Glossy;
+pub use microfacet::Microfacet;
 pub use mirror::Mirror;
+pub use rough_conductor::RoughConductor;
 
 use crate::texture::Texture;
 
@@ -39,6 +50,11 @@ pub enum Bsdf {
     Mirror(Mirror),
     /// A smooth dielectric interface.
     Dielectric(Dielectric),
+    /// A smooth conductor: a Dirac reflection of Fresnel reflectance `F(eta + i k)` (Mitsuba's
+    /// `conductor`).
+    Conductor(Conductor),
+    /// A microfacet conductor (Mitsuba's `roughconductor`).
+    RoughConductor(RoughConductor),
 }
 
 impl Bsdf {
@@ -50,6 +66,8 @@ impl Bsdf {
             Bsdf::Glossy(g) => g.f(wo, wi),
             Bsdf::Mirror(m) => m.f(wo, wi),
             Bsdf::Dielectric(_) => BsdfValue::ZERO,
+            Bsdf::Conductor(c) => c.f(wo, wi),
+            Bsdf::RoughConductor(c) => c.f(wo, wi),
         }
     }
 
@@ -62,6 +80,8 @@ impl Bsdf {
             Bsdf::Glossy(g) => g.sample(wo, uc, u),
             Bsdf::Mirror(m) => m.sample(wo, uc, u),
             Bsdf::Dielectric(d) => d.sample(wo, uc, u),
+            Bsdf::Conductor(c) => c.sample(wo, uc, u),
+            Bsdf::RoughConductor(c) => c.sample(wo, uc, u),
         }
     }
 
@@ -74,6 +94,8 @@ impl Bsdf {
             Bsdf::Glossy(g) => g.pdf(wo, wi),
             Bsdf::Mirror(m) => m.pdf(wo, wi),
             Bsdf::Dielectric(_) => 0.0,
+            Bsdf::Conductor(c) => c.pdf(wo, wi),
+            Bsdf::RoughConductor(c) => c.pdf(wo, wi),
         }
     }
 
@@ -81,7 +103,10 @@ impl Bsdf {
     /// lobe, or reflection against refraction). A Lambertian BSDF has one lobe and does not.
     #[inline]
     pub fn chooses_a_lobe(&self) -> bool {
-        !matches!(self, Bsdf::Diffuse(_))
+        !matches!(
+            self,
+            Bsdf::Diffuse(_) | Bsdf::Conductor(_) | Bsdf::RoughConductor(_)
+        )
     }
 
     /// Whether the BSDF reflects no light at all (a path ends there).
@@ -92,6 +117,8 @@ impl Bsdf {
             Bsdf::Glossy(g) => g.kd.max_element() <= 0.0 && g.ks.max_element() <= 0.0,
             Bsdf::Mirror(m) => m.kd.max_element() <= 0.0 && m.ks.max_element() <= 0.0,
             Bsdf::Dielectric(_) => false,
+            Bsdf::Conductor(c) => c.ks.max_element() <= 0.0,
+            Bsdf::RoughConductor(c) => c.ks.max_element() <= 0.0,
         }
     }
 
@@ -99,9 +126,9 @@ impl Bsdf {
     #[inline]
     pub fn has_smooth(&self) -> bool {
         match self {
-            Bsdf::Diffuse(_) | Bsdf::Glossy(_) => true,
+            Bsdf::Diffuse(_) | Bsdf::Glossy(_) | Bsdf::RoughConductor(_) => true,
             Bsdf::Mirror(m) => m.has_smooth(),
-            Bsdf::Dielectric(_) => false,
+            Bsdf::Dielectric(_) | Bsdf::Conductor(_) => false,
         }
     }
 }
@@ -129,10 +156,29 @@ impl Param {
 /// How a material reflects, with its parameters (constants or textures).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Surface {
-    Diffuse { kd: Param },
-    Glossy { kd: Param, ks: Param, alpha: f32 },
-    Mirror { kd: Param, ks: Param },
-    Dielectric { eta: f32, tf: Vec3A },
+    Diffuse {
+        kd: Param,
+    },
+    Glossy {
+        kd: Param,
+        ks: Param,
+        alpha: f32,
+    },
+    Mirror {
+        kd: Param,
+        ks: Param,
+    },
+    Dielectric {
+        eta: f32,
+        tf: Vec3A,
+    },
+    /// Mitsuba's `conductor` (`distribution: None`) or `roughconductor`.
+    Conductor {
+        eta: Vec3A,
+        k: Vec3A,
+        ks: Param,
+        distribution: Option<Microfacet>,
+    },
 }
 
 /// A surface's material: how it reflects, what it emits, how opaque it is.
@@ -140,6 +186,10 @@ pub enum Surface {
 pub struct Material {
     pub name: String,
     pub surface: Surface,
+    /// Whether the back side reflects as the front does. A one-sided material (Mitsuba's
+    /// BSDFs without `twosided`) gives a black BSDF on the back; the dielectric models are
+    /// two-sided whatever this says.
+    pub two_sided: bool,
     /// Emitted radiance `Le`, uniform and one-sided (the side of the counter-clockwise
     /// geometric normal).
     pub emission: Vec3A,
@@ -173,6 +223,18 @@ impl Material {
                 ks: param(d.ks, &d.map_ks),
             },
             SurfaceModel::Dielectric { eta } => Surface::Dielectric { eta, tf: d.tf },
+            SurfaceModel::Conductor { eta, k, roughness } => Surface::Conductor {
+                eta,
+                k,
+                ks: param(d.ks, &d.map_ks),
+                distribution: roughness.map(Microfacet::new),
+            },
+            // Not yet modelled: black.
+            SurfaceModel::Plastic { .. }
+            | SurfaceModel::RoughDielectric { .. }
+            | SurfaceModel::ThinDielectric { .. } => Surface::Diffuse {
+                kd: Param::Constant(Vec3A::ZERO),
+            },
         };
         let cutout = d
             .has_cutout()
@@ -180,6 +242,7 @@ impl Material {
         Material {
             name: d.name.clone(),
             surface,
+            two_sided: d.two_sided,
             emission: d.ke,
             cutout,
         }
@@ -193,6 +256,11 @@ impl Material {
     /// the counter-clockwise normal) or from the back.
     #[inline]
     pub fn bsdf(&self, textures: &[Texture], uv: Option<[f32; 2]>, front: bool) -> Bsdf {
+        let dielectric = matches!(self.surface, Surface::Dielectric { .. });
+        if !front && !self.two_sided && !dielectric {
+            // The back of a one-sided BSDF reflects nothing (Mitsuba's `FrontSide` only).
+            return Bsdf::Diffuse(Diffuse { kd: Vec3A::ZERO });
+        }
         match &self.surface {
             Surface::Diffuse { kd } => Bsdf::Diffuse(Diffuse {
                 kd: kd.at(textures, uv),
@@ -209,6 +277,27 @@ impl Material {
                 eta: if front { *eta } else { 1.0 / *eta },
                 tf: *tf,
             }),
+            Surface::Conductor {
+                eta,
+                k,
+                ks,
+                distribution,
+            } => {
+                let ks = ks.at(textures, uv);
+                match distribution {
+                    None => Bsdf::Conductor(Conductor {
+                        eta: *eta,
+                        k: *k,
+                        ks,
+                    }),
+                    Some(distribution) => Bsdf::RoughConductor(RoughConductor {
+                        eta: *eta,
+                        k: *k,
+                        ks,
+                        distribution: *distribution,
+                    }),
+                }
+            }
         }
     }
 
@@ -250,8 +339,11 @@ fn conserve(kd: Vec3A, ks: Vec3A) -> (Vec3A, Vec3A) {
 }
 
 #[cfg(test)]
+// Mitsuba's vectors as it prints them.
+#[allow(clippy::excessive_precision, clippy::approx_constant)]
 mod tests {
     use super::*;
+    use tessera_scene::{MicrofacetDistribution, Roughness};
 
     /// Directions on a midpoint grid of the sphere, with the solid angle each stands for.
     fn sphere_grid(n: usize) -> Vec<(Vec3A, f64)> {
@@ -266,6 +358,27 @@ mod tests {
             }
         }
         out
+    }
+
+    /// Mitsuba 3.9.1's RGB `Cu` (research 34 §3a).
+    const CU_ETA: Vec3A = Vec3A::new(0.201005, 0.923750, 1.102215);
+    const CU_K: Vec3A = Vec3A::new(3.913262, 2.453045, 2.142090);
+
+    fn microfacet(distribution: MicrofacetDistribution, alpha_u: f32, alpha_v: f32) -> Microfacet {
+        Microfacet::new(Roughness {
+            distribution,
+            alpha_u,
+            alpha_v,
+        })
+    }
+
+    fn rough_conductor(distribution: MicrofacetDistribution, alpha_u: f32, alpha_v: f32) -> Bsdf {
+        Bsdf::RoughConductor(RoughConductor {
+            eta: CU_ETA,
+            k: CU_K,
+            ks: Vec3A::ONE,
+            distribution: microfacet(distribution, alpha_u, alpha_v),
+        })
     }
 
     fn bsdfs() -> Vec<(&'static str, Bsdf)> {
@@ -287,6 +400,30 @@ mod tests {
             (
                 "mirror + diffuse",
                 Bsdf::Mirror(Mirror::new(Vec3A::splat(0.4), Vec3A::splat(0.5))),
+            ),
+            (
+                "conductor Cu",
+                Bsdf::Conductor(Conductor {
+                    eta: CU_ETA,
+                    k: CU_K,
+                    ks: Vec3A::new(1.0, 0.9, 0.8),
+                }),
+            ),
+            (
+                "rough conductor GGX 0.3 Cu",
+                rough_conductor(MicrofacetDistribution::Ggx, 0.3, 0.3),
+            ),
+            (
+                "rough conductor Beckmann 0.3 Cu",
+                rough_conductor(MicrofacetDistribution::Beckmann, 0.3, 0.3),
+            ),
+            (
+                "rough conductor GGX 0.15 x 0.5 Cu",
+                rough_conductor(MicrofacetDistribution::Ggx, 0.15, 0.5),
+            ),
+            (
+                "rough conductor Beckmann 0.5 x 0.2 Cu",
+                rough_conductor(MicrofacetDistribution::Beckmann, 0.5, 0.2),
             ),
         ]
     }
