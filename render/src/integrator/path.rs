@@ -647,7 +647,10 @@ mod tests {
                 Surface::Glossy { .. } => 1,
                 Surface::Mirror { .. } => 2,
                 Surface::Dielectric { .. } => 3,
-                Surface::Conductor { .. } => 4,
+                Surface::Conductor { .. }
+                | Surface::Plastic { .. }
+                | Surface::RoughDielectric { .. }
+                | Surface::ThinDielectric { .. } => 4,
             }] = true;
         }
         assert_eq!(

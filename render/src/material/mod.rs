@@ -23,7 +23,11 @@ pub mod fresnel;
 mod glossy;
 pub mod microfacet;
 mod mirror;
+mod plastic;
 mod rough_conductor;
+mod rough_dielectric;
+mod rough_plastic;
+mod thin_dielectric;
 
 use glam::Vec3A;
 use tessera_scene::{MaterialDesc, SurfaceModel};
@@ -35,13 +39,18 @@ pub use diffuse::{Diffuse, cosine_hemisphere};
 pub use glossy::Glossy;
 pub use microfacet::Microfacet;
 pub use mirror::Mirror;
+pub use plastic::Plastic;
 pub use rough_conductor::RoughConductor;
+pub use rough_dielectric::RoughDielectric;
+pub use rough_plastic::{RoughPlastic, RoughPlasticTable};
+pub use thin_dielectric::ThinDielectric;
 
 use crate::texture::Texture;
 
-/// The reflectance models tessera renders, at one surface point.
+/// The reflectance models tessera renders, at one surface point (borrowing its material's
+/// precomputed tables).
 #[derive(Clone, Debug, PartialEq)]
-pub enum Bsdf {
+pub enum Bsdf<'a> {
     /// Lambertian reflection, `f_r = Kd / π` (two-sided).
     Diffuse(Diffuse),
     /// Lambertian plus a GGX lobe.
@@ -55,9 +64,18 @@ pub enum Bsdf {
     Conductor(Conductor),
     /// A microfacet conductor (Mitsuba's `roughconductor`).
     RoughConductor(RoughConductor),
+    /// A diffuse base under a smooth dielectric coating (Mitsuba's `plastic`).
+    Plastic(Plastic),
+    /// A diffuse base under a rough coating (Mitsuba's `roughplastic`).
+    RoughPlastic(RoughPlastic<'a>),
+    /// Microfacet reflection and refraction (Mitsuba's `roughdielectric`).
+    RoughDielectric(RoughDielectric),
+    /// A thin slab: Dirac reflection and straight-through transmission (Mitsuba's
+    /// `thindielectric`).
+    ThinDielectric(ThinDielectric),
 }
 
-impl Bsdf {
+impl Bsdf<'_> {
     /// `f_r(wo, wi)` for local directions (`wo.z ≥ 0`), Dirac lobes excepted.
     #[inline]
     pub fn f(&self, wo: Vec3A, wi: Vec3A) -> BsdfValue {
@@ -68,6 +86,10 @@ impl Bsdf {
             Bsdf::Dielectric(_) => BsdfValue::ZERO,
             Bsdf::Conductor(c) => c.f(wo, wi),
             Bsdf::RoughConductor(c) => c.f(wo, wi),
+            Bsdf::Plastic(p) => p.f(wo, wi),
+            Bsdf::RoughPlastic(p) => p.f(wo, wi),
+            Bsdf::RoughDielectric(d) => d.f(wo, wi),
+            Bsdf::ThinDielectric(d) => d.f(wo, wi),
         }
     }
 
@@ -82,6 +104,10 @@ impl Bsdf {
             Bsdf::Dielectric(d) => d.sample(wo, uc, u),
             Bsdf::Conductor(c) => c.sample(wo, uc, u),
             Bsdf::RoughConductor(c) => c.sample(wo, uc, u),
+            Bsdf::Plastic(p) => p.sample(wo, uc, u),
+            Bsdf::RoughPlastic(p) => p.sample(wo, uc, u),
+            Bsdf::RoughDielectric(d) => d.sample(wo, uc, u),
+            Bsdf::ThinDielectric(d) => d.sample(wo, uc, u),
         }
     }
 
@@ -96,6 +122,10 @@ impl Bsdf {
             Bsdf::Dielectric(_) => 0.0,
             Bsdf::Conductor(c) => c.pdf(wo, wi),
             Bsdf::RoughConductor(c) => c.pdf(wo, wi),
+            Bsdf::Plastic(p) => p.pdf(wo, wi),
+            Bsdf::RoughPlastic(p) => p.pdf(wo, wi),
+            Bsdf::RoughDielectric(d) => d.pdf(wo, wi),
+            Bsdf::ThinDielectric(d) => d.pdf(wo, wi),
         }
     }
 
@@ -119,6 +149,10 @@ impl Bsdf {
             Bsdf::Dielectric(_) => false,
             Bsdf::Conductor(c) => c.ks.max_element() <= 0.0,
             Bsdf::RoughConductor(c) => c.ks.max_element() <= 0.0,
+            Bsdf::Plastic(p) => p.diffuse.max_element() <= 0.0 && p.ks.max_element() <= 0.0,
+            Bsdf::RoughPlastic(p) => p.diffuse.max_element() <= 0.0 && p.ks.max_element() <= 0.0,
+            Bsdf::RoughDielectric(d) => d.ks.max_element() <= 0.0 && d.tf.max_element() <= 0.0,
+            Bsdf::ThinDielectric(d) => d.ks.max_element() <= 0.0 && d.tf.max_element() <= 0.0,
         }
     }
 
@@ -126,9 +160,14 @@ impl Bsdf {
     #[inline]
     pub fn has_smooth(&self) -> bool {
         match self {
-            Bsdf::Diffuse(_) | Bsdf::Glossy(_) | Bsdf::RoughConductor(_) => true,
+            Bsdf::Diffuse(_)
+            | Bsdf::Glossy(_)
+            | Bsdf::RoughConductor(_)
+            | Bsdf::Plastic(_)
+            | Bsdf::RoughPlastic(_)
+            | Bsdf::RoughDielectric(_) => true,
             Bsdf::Mirror(m) => m.has_smooth(),
-            Bsdf::Dielectric(_) | Bsdf::Conductor(_) => false,
+            Bsdf::Dielectric(_) | Bsdf::Conductor(_) | Bsdf::ThinDielectric(_) => false,
         }
     }
 }
@@ -178,6 +217,28 @@ pub enum Surface {
         k: Vec3A,
         ks: Param,
         distribution: Option<Microfacet>,
+    },
+    /// Mitsuba's `plastic` (`rough: None`) or `roughplastic` (its distribution and its
+    /// tables, computed once when the material is built).
+    Plastic {
+        kd: Param,
+        ks: Param,
+        eta: f32,
+        nonlinear: bool,
+        rough: Option<(Microfacet, Box<RoughPlasticTable>)>,
+    },
+    /// Mitsuba's `roughdielectric` (`eta` inside the front face).
+    RoughDielectric {
+        eta: f32,
+        ks: Param,
+        tf: Vec3A,
+        distribution: Microfacet,
+    },
+    /// Mitsuba's `thindielectric`.
+    ThinDielectric {
+        eta: f32,
+        ks: Param,
+        tf: Vec3A,
     },
 }
 
@@ -229,11 +290,34 @@ impl Material {
                 ks: param(d.ks, &d.map_ks),
                 distribution: roughness.map(Microfacet::new),
             },
-            // Not yet modelled: black.
-            SurfaceModel::Plastic { .. }
-            | SurfaceModel::RoughDielectric { .. }
-            | SurfaceModel::ThinDielectric { .. } => Surface::Diffuse {
-                kd: Param::Constant(Vec3A::ZERO),
+            SurfaceModel::Plastic {
+                eta,
+                nonlinear,
+                roughness,
+            } => Surface::Plastic {
+                kd: param(d.kd, &d.map_kd),
+                ks: param(d.ks, &d.map_ks),
+                eta,
+                nonlinear,
+                rough: roughness.map(|r| {
+                    let distribution = Microfacet::new(r);
+                    // Mitsuba's roughplastic is isotropic; an anisotropic coating's tables use
+                    // the geometric mean of its roughnesses.
+                    let alpha = (distribution.alpha_u * distribution.alpha_v).sqrt();
+                    let iso = Microfacet::isotropic(r.distribution, alpha);
+                    (distribution, Box::new(RoughPlasticTable::new(&iso, eta)))
+                }),
+            },
+            SurfaceModel::RoughDielectric { eta, roughness } => Surface::RoughDielectric {
+                eta,
+                ks: param(d.ks, &d.map_ks),
+                tf: d.tf,
+                distribution: Microfacet::new(roughness),
+            },
+            SurfaceModel::ThinDielectric { eta } => Surface::ThinDielectric {
+                eta,
+                ks: param(d.ks, &d.map_ks),
+                tf: d.tf,
             },
         };
         let cutout = d
@@ -255,8 +339,13 @@ impl Material {
     /// The BSDF at a point with texture coordinates `uv`, seen from the `front` side (that of
     /// the counter-clockwise normal) or from the back.
     #[inline]
-    pub fn bsdf(&self, textures: &[Texture], uv: Option<[f32; 2]>, front: bool) -> Bsdf {
-        let dielectric = matches!(self.surface, Surface::Dielectric { .. });
+    pub fn bsdf(&self, textures: &[Texture], uv: Option<[f32; 2]>, front: bool) -> Bsdf<'_> {
+        let dielectric = matches!(
+            self.surface,
+            Surface::Dielectric { .. }
+                | Surface::RoughDielectric { .. }
+                | Surface::ThinDielectric { .. }
+        );
         if !front && !self.two_sided && !dielectric {
             // The back of a one-sided BSDF reflects nothing (Mitsuba's `FrontSide` only).
             return Bsdf::Diffuse(Diffuse { kd: Vec3A::ZERO });
@@ -298,6 +387,43 @@ impl Material {
                     }),
                 }
             }
+            Surface::Plastic {
+                kd,
+                ks,
+                eta,
+                nonlinear,
+                rough,
+            } => {
+                let (kd, ks) = (kd.at(textures, uv), ks.at(textures, uv));
+                match rough {
+                    None => Bsdf::Plastic(Plastic::new(kd, ks, *eta, *nonlinear)),
+                    Some((distribution, table)) => Bsdf::RoughPlastic(RoughPlastic::new(
+                        kd,
+                        ks,
+                        *eta,
+                        *nonlinear,
+                        *distribution,
+                        table,
+                    )),
+                }
+            }
+            Surface::RoughDielectric {
+                eta,
+                ks,
+                tf,
+                distribution,
+            } => Bsdf::RoughDielectric(RoughDielectric {
+                eta: if front { *eta } else { 1.0 / *eta },
+                ks: ks.at(textures, uv),
+                tf: *tf,
+                distribution: *distribution,
+            }),
+            // The same from both sides, as Mitsuba's (its Fresnel term takes |cosθ| and eta).
+            Surface::ThinDielectric { eta, ks, tf } => Bsdf::ThinDielectric(ThinDielectric {
+                eta: *eta,
+                ks: ks.at(textures, uv),
+                tf: *tf,
+            }),
         }
     }
 
@@ -372,7 +498,11 @@ mod tests {
         })
     }
 
-    fn rough_conductor(distribution: MicrofacetDistribution, alpha_u: f32, alpha_v: f32) -> Bsdf {
+    fn rough_conductor(
+        distribution: MicrofacetDistribution,
+        alpha_u: f32,
+        alpha_v: f32,
+    ) -> Bsdf<'static> {
         Bsdf::RoughConductor(RoughConductor {
             eta: CU_ETA,
             k: CU_K,
@@ -381,7 +511,40 @@ mod tests {
         })
     }
 
-    fn bsdfs() -> Vec<(&'static str, Bsdf)> {
+    fn rough_plastic(
+        distribution: MicrofacetDistribution,
+        alpha: f32,
+        kd: Vec3A,
+        nonlinear: bool,
+    ) -> Bsdf<'static> {
+        let distribution = microfacet(distribution, alpha, alpha);
+        // A test's tables live as long as the test process.
+        let table = Box::leak(Box::new(RoughPlasticTable::new(&distribution, 1.5)));
+        Bsdf::RoughPlastic(RoughPlastic::new(
+            kd,
+            Vec3A::splat(0.8),
+            1.5,
+            nonlinear,
+            distribution,
+            table,
+        ))
+    }
+
+    fn rough_dielectric(
+        distribution: MicrofacetDistribution,
+        alpha_u: f32,
+        alpha_v: f32,
+        eta: f32,
+    ) -> Bsdf<'static> {
+        Bsdf::RoughDielectric(RoughDielectric {
+            eta,
+            ks: Vec3A::new(1.0, 0.9, 0.8),
+            tf: Vec3A::new(0.9, 0.8, 1.0),
+            distribution: microfacet(distribution, alpha_u, alpha_v),
+        })
+    }
+
+    fn bsdfs() -> Vec<(&'static str, Bsdf<'static>)> {
         vec![
             (
                 "diffuse",
@@ -424,6 +587,66 @@ mod tests {
             (
                 "rough conductor Beckmann 0.5 x 0.2 Cu",
                 rough_conductor(MicrofacetDistribution::Beckmann, 0.5, 0.2),
+            ),
+            (
+                "plastic",
+                Bsdf::Plastic(Plastic::new(
+                    Vec3A::new(0.5, 0.3, 0.1),
+                    Vec3A::ONE,
+                    1.49,
+                    false,
+                )),
+            ),
+            (
+                "plastic nonlinear, Ks 0.5",
+                Bsdf::Plastic(Plastic::new(
+                    Vec3A::new(0.8, 0.4, 0.1),
+                    Vec3A::splat(0.5),
+                    1.6,
+                    true,
+                )),
+            ),
+            (
+                "rough plastic GGX 0.3",
+                rough_plastic(
+                    MicrofacetDistribution::Ggx,
+                    0.3,
+                    Vec3A::new(0.8, 0.4, 0.1),
+                    false,
+                ),
+            ),
+            (
+                "rough plastic Beckmann 0.2 nonlinear",
+                rough_plastic(
+                    MicrofacetDistribution::Beckmann,
+                    0.2,
+                    Vec3A::new(0.3, 0.6, 0.5),
+                    true,
+                ),
+            ),
+            (
+                "rough dielectric GGX 0.3 entering",
+                rough_dielectric(MicrofacetDistribution::Ggx, 0.3, 0.3, 1.5),
+            ),
+            (
+                "rough dielectric Beckmann 0.3 leaving",
+                rough_dielectric(MicrofacetDistribution::Beckmann, 0.3, 0.3, 1.0 / 1.5),
+            ),
+            (
+                "rough dielectric GGX 0.2 x 0.5 entering",
+                rough_dielectric(MicrofacetDistribution::Ggx, 0.2, 0.5, 1.33),
+            ),
+            (
+                "rough dielectric Beckmann 0.4 x 0.25 leaving",
+                rough_dielectric(MicrofacetDistribution::Beckmann, 0.4, 0.25, 1.0 / 1.33),
+            ),
+            (
+                "thin dielectric",
+                Bsdf::ThinDielectric(ThinDielectric {
+                    eta: 1.5,
+                    ks: Vec3A::ONE,
+                    tf: Vec3A::new(0.9, 0.95, 1.0),
+                }),
             ),
         ]
     }
@@ -493,6 +716,149 @@ mod tests {
                 (integral - kept).abs() < 5e-3,
                 "{name}: ∫pdf {integral} vs {kept}"
             );
+        }
+    }
+
+    /// Where `sample`'s directions fall matches `pdf`: 200 000 samples (fixed seed, splitmix64)
+    /// in 16 × 32 cells of equal solid angle (uniform in cosθ and φ over the sphere), against
+    /// `N ∫ pdf` over each cell (8 × 8 midpoint rule), the Dirac samples left out. Cells
+    /// expecting fewer than 10 samples are pooled. Pass: Pearson's χ² at most dof + 6√(2 dof)
+    /// (about six standard deviations) for every model and two directions.
+    #[test]
+    fn sampled_directions_follow_the_pdf_chi_square() {
+        let (nz, nphi, sub, n) = (16usize, 32usize, 8usize, 200_000usize);
+        let cell = |w: Vec3A| {
+            let iz = (((w.z + 1.0) * 0.5 * nz as f32) as usize).min(nz - 1);
+            let phi = w.y.atan2(w.x).rem_euclid(std::f32::consts::TAU);
+            let ip = ((phi / std::f32::consts::TAU * nphi as f32) as usize).min(nphi - 1);
+            iz * nphi + ip
+        };
+        let unit = |x: u64| (x >> 40) as f32 / (1u64 << 24) as f32;
+        for (name, b) in bsdfs() {
+            for wo in [
+                Vec3A::new(0.3, -0.4, 0.86).normalize(),
+                Vec3A::new(-0.8, 0.1, 0.3).normalize(),
+            ] {
+                let mut observed = vec![0f64; nz * nphi];
+                let mut state = 0x5eed_u64;
+                let mut next = || {
+                    state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+                    unit(crate::sampler::mix64(state))
+                };
+                for _ in 0..n {
+                    let (uc, u) = (next(), (next(), next()));
+                    if let Some(s) = b.sample(wo, uc, u)
+                        && !s.delta
+                    {
+                        observed[cell(s.wi)] += 1.0;
+                    }
+                }
+                let area = 4.0 * std::f64::consts::PI / (nz * nphi) as f64;
+                let mut expected = vec![0f64; nz * nphi];
+                for iz in 0..nz {
+                    for ip in 0..nphi {
+                        let mut sum = 0.0;
+                        for a in 0..sub {
+                            for c in 0..sub {
+                                let z = -1.0
+                                    + 2.0 * (iz as f64 + (a as f64 + 0.5) / sub as f64) / nz as f64;
+                                let phi = std::f64::consts::TAU
+                                    * (ip as f64 + (c as f64 + 0.5) / sub as f64)
+                                    / nphi as f64;
+                                let r = (1.0 - z * z).max(0.0).sqrt();
+                                let w = Vec3A::new(
+                                    (r * phi.cos()) as f32,
+                                    (r * phi.sin()) as f32,
+                                    z as f32,
+                                );
+                                sum += b.pdf(wo, w) as f64;
+                            }
+                        }
+                        expected[iz * nphi + ip] = n as f64 * sum / (sub * sub) as f64 * area;
+                    }
+                }
+                let (mut chi2, mut dof, mut pooled_o, mut pooled_e) = (0.0, 0usize, 0.0, 0.0);
+                for (o, e) in observed.iter().zip(&expected) {
+                    if *e < 10.0 {
+                        pooled_o += o;
+                        pooled_e += e;
+                    } else {
+                        chi2 += (o - e) * (o - e) / e;
+                        dof += 1;
+                    }
+                }
+                if pooled_e >= 10.0 {
+                    chi2 += (pooled_o - pooled_e) * (pooled_o - pooled_e) / pooled_e;
+                    dof += 1;
+                } else {
+                    assert!(
+                        pooled_o < 10.0 + 5.0 * pooled_e,
+                        "{name}: {pooled_o} vs {pooled_e}"
+                    );
+                }
+                if dof == 0 {
+                    continue; // Only Dirac lobes.
+                }
+                let dof = (dof - 1).max(1) as f64;
+                assert!(
+                    chi2 <= dof + 6.0 * (2.0 * dof).sqrt(),
+                    "{name} wo {wo}: χ² {chi2} for {dof} dof"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn one_sided_materials_are_black_on_the_back_and_dielectrics_flip() {
+        let mut desc = MaterialDesc::diffuse("m", Vec3A::splat(0.5));
+        desc.ks = Vec3A::ONE;
+        let ggx = Roughness {
+            distribution: MicrofacetDistribution::Ggx,
+            alpha_u: 0.3,
+            alpha_v: 0.3,
+        };
+        for (model, dielectric) in [
+            (
+                SurfaceModel::Conductor {
+                    eta: Vec3A::ZERO,
+                    k: Vec3A::ONE,
+                    roughness: None,
+                },
+                false,
+            ),
+            (
+                SurfaceModel::Plastic {
+                    eta: 1.5,
+                    nonlinear: false,
+                    roughness: Some(ggx),
+                },
+                false,
+            ),
+            (SurfaceModel::Diffuse, false),
+            (
+                SurfaceModel::RoughDielectric {
+                    eta: 1.5,
+                    roughness: ggx,
+                },
+                true,
+            ),
+            (SurfaceModel::ThinDielectric { eta: 1.5 }, true),
+        ] {
+            desc.model = model;
+            desc.two_sided = false;
+            let m = Material::from_desc(&desc, &mut |_| 0);
+            assert!(!m.bsdf(&[], None, true).is_black(), "{model:?}");
+            assert_eq!(
+                m.bsdf(&[], None, false).is_black(),
+                !dielectric,
+                "{model:?}"
+            );
+            if let Bsdf::RoughDielectric(d) = m.bsdf(&[], None, false) {
+                assert_eq!(d.eta, 1.0 / 1.5);
+            }
+            desc.two_sided = true;
+            let m = Material::from_desc(&desc, &mut |_| 0);
+            assert!(!m.bsdf(&[], None, false).is_black(), "{model:?} two-sided");
         }
     }
 
