@@ -5,6 +5,15 @@ use clap::Args;
 use tessera_job::settings::MAX_SPP;
 use tessera_job::{EnvironmentSampling, LightSamplerKind, RenderSettings, SamplerKind};
 
+/// A Mitsuba scene's parameters (`-D name=value`, repeatable), as Mitsuba's own command line
+/// takes them: each overrides the scene's `<default name="…">` and travels with the job.
+#[derive(Args, Clone, Debug, Default)]
+pub struct DefineArgs {
+    /// Set a Mitsuba scene's parameter `$NAME` (overrides its `<default>`); repeatable.
+    #[arg(short = 'D', value_name = "NAME=VALUE", value_parser = tessera_scene::mitsuba::parse_define)]
+    pub define: Vec<(String, String)>,
+}
+
 /// Settings that change the estimate; each overrides the scene file's `[render]` value.
 #[derive(Args, Clone, Debug, Default)]
 pub struct SettingsArgs {

@@ -19,8 +19,10 @@ use crate::metrics::compare;
 
 #[derive(Args)]
 pub struct BenchArgs {
-    /// Scene file (TOML). Absent: the embedded Cornell box.
+    /// Scene file (TOML, or Mitsuba 3 XML). Absent: the embedded Cornell box.
     scene: Option<PathBuf>,
+    #[command(flatten)]
+    defines: crate::args::DefineArgs,
     /// Reference EXR of the same scene, for RMSE and efficiency.
     #[arg(long)]
     reference: Option<PathBuf>,
@@ -49,7 +51,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let before_load = peak_resident_bytes();
     let start = Instant::now();
-    let (bundle, description) = crate::local::load_description(args.scene.as_deref())?;
+    let (bundle, description) =
+        crate::local::load_description(args.scene.as_deref(), &args.defines.define)?;
     let parsed = start.elapsed().as_secs_f64();
     // As a worker does: the OBJ text is dropped once the meshes are read.
     let mut scene = tessera_render::Scene::build_owned(description, bundle)?;
@@ -256,7 +259,8 @@ fn process_status_bytes(key: &str) -> u64 {
 fn farm_overhead(args: &BenchArgs) -> Result<()> {
     use std::sync::Arc;
 
-    let (bundle, scene) = crate::local::load_bundle_and_scene(args.scene.as_deref())?;
+    let (bundle, scene) =
+        crate::local::load_bundle_and_scene(args.scene.as_deref(), &args.defines.define)?;
     let mut settings = args.settings.apply(scene.settings);
     if args.settings.spp.is_none() {
         settings.spp = 256;

@@ -23,8 +23,10 @@ use crate::metrics::compare;
 
 #[derive(Args)]
 pub struct ConvergeArgs {
-    /// Scene file (TOML). Absent: the embedded Cornell box.
+    /// Scene file (TOML, or Mitsuba 3 XML). Absent: the embedded Cornell box.
     scene: Option<PathBuf>,
+    #[command(flatten)]
+    defines: crate::args::DefineArgs,
     /// Reference EXR of the same scene (an independent renderer's, ideally).
     #[arg(long, conflicts_with = "reference_spp")]
     reference: Option<PathBuf>,
@@ -210,7 +212,8 @@ fn render_once(
 
 pub fn run(args: ConvergeArgs) -> Result<()> {
     let variants = parse_variants(&args.variants)?;
-    let (bundle, scene) = crate::local::load_bundle_and_scene(args.scene.as_deref())?;
+    let (bundle, scene) =
+        crate::local::load_bundle_and_scene(args.scene.as_deref(), &args.defines.define)?;
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("cannot create {}", args.output.display()))?;
     let scene = Arc::new(scene);

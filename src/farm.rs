@@ -129,10 +129,12 @@ async fn interrupted() {
 
 #[derive(Args)]
 pub struct CoordinatorArgs {
-    /// Scene file (TOML): serve this one job, write its EXR and exit. Absent with --state or
+    /// Scene file (TOML, or Mitsuba 3 XML): serve this one job, write its EXR and exit. Absent with --state or
     /// --http: a long-lived service with a queue of jobs kept in --state (tessera submit adds
     /// jobs); absent otherwise: the embedded Cornell box as one job.
     scene: Option<PathBuf>,
+    #[command(flatten)]
+    defines: crate::args::DefineArgs,
     /// The dashboard's address (a long-lived service): jobs, workers, live previews, /metrics
     /// and /healthz over HTTP (HTTPS with --tls-cert).
     #[arg(long)]
@@ -468,7 +470,8 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
         return service(args);
     }
     // Checked, never built: the coordinator does not render.
-    let (bundle, scene) = crate::local::load_description(args.scene.as_deref())?;
+    let (bundle, scene) =
+        crate::local::load_description(args.scene.as_deref(), &args.defines.define)?;
     let settings = args.settings.apply(scene.settings);
     let output = output_paths(args.output.clone(), &scene.name)?;
     // One job: a still, or one frame of an animated scene.
@@ -679,8 +682,10 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 pub fn render(
     scene_path: Option<&std::path::Path>,
+    defines: &[(String, String)],
     settings_args: &SettingsArgs,
     plan: &PlanArgs,
     state: &StateArgs,
@@ -703,7 +708,7 @@ pub fn render(
         check_frame_state(state, outputs.len())?;
         for (frame, out) in outputs {
             let file = crate::frames::frame_path(pattern, frame);
-            let (bundle, scene) = crate::local::load_bundle_and_scene(Some(&file))?;
+            let (bundle, scene) = crate::local::load_bundle_and_scene(Some(&file), defines)?;
             crate::frames::check_series_file(&file, scene.animation.as_ref())?;
             let settings = settings_args.apply(scene.settings);
             let job = (bundle, Arc::new(scene), Some(frame));
@@ -711,7 +716,7 @@ pub fn render(
         }
         return Ok(());
     }
-    let (bundle, scene) = crate::local::load_bundle_and_scene(scene_path)?;
+    let (bundle, scene) = crate::local::load_bundle_and_scene(scene_path, defines)?;
     let settings = settings_args.apply(scene.settings);
     let shown = scene_path.map_or_else(|| "the default scene".into(), |p| p.display().to_string());
     let Some(numbers) = frames.of_scene(&shown, scene.animation.as_ref())? else {

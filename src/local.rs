@@ -14,11 +14,17 @@ use tessera_scene::SceneDescription;
 
 use crate::log::emit;
 
-/// Read a scene's bundle from a file, or the embedded default, and check it (no BVH is
-/// built); print its warnings.
-pub fn load_description(path: Option<&Path>) -> Result<(Bundle, SceneDescription)> {
+/// Read a scene's bundle from a file (with a Mitsuba scene's `-D` parameters), or the
+/// embedded default, and check it (no BVH is built); print its warnings.
+pub fn load_description(
+    path: Option<&Path>,
+    defines: &[(String, String)],
+) -> Result<(Bundle, SceneDescription)> {
     let bundle = match path {
-        Some(p) => tessera_scene::bundle::read(p)?,
+        Some(p) => tessera_scene::bundle::read_with(p, defines)?,
+        None if !defines.is_empty() => {
+            anyhow::bail!("-D parameters are for a Mitsuba scene file (.xml); none was given")
+        }
         None => tessera_scene::bundle::embedded_default(),
     };
     let description = tessera_scene::load(&bundle)?;
@@ -29,14 +35,17 @@ pub fn load_description(path: Option<&Path>) -> Result<(Bundle, SceneDescription
 }
 
 /// [`load_description`], then build the renderable scene.
-pub fn load_bundle_and_scene(path: Option<&Path>) -> Result<(Bundle, Scene)> {
-    let (bundle, description) = load_description(path)?;
+pub fn load_bundle_and_scene(
+    path: Option<&Path>,
+    defines: &[(String, String)],
+) -> Result<(Bundle, Scene)> {
+    let (bundle, description) = load_description(path, defines)?;
     let scene = Scene::build(description, &bundle)?;
     Ok((bundle, scene))
 }
 
 pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
-    Ok(load_bundle_and_scene(path)?.1)
+    Ok(load_bundle_and_scene(path, &[])?.1)
 }
 
 /// A rayon pool with `threads` threads (all cores if `None`).

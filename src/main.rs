@@ -70,9 +70,11 @@ enum Command {
 
 #[derive(Args)]
 struct RenderArgs {
-    /// Scene file (TOML), or a numbered series of them (`shot/frame.####.toml` with --frames).
+    /// Scene file (TOML, or Mitsuba 3 XML), or a numbered series of them (`shot/frame.####.toml` with --frames).
     /// Absent: the embedded Cornell box.
     scene: Option<PathBuf>,
+    #[command(flatten)]
+    defines: args::DefineArgs,
     /// Output EXR. Default: `<scene-stem>.exr` in the current folder; for an animation
     /// `<scene-stem>.####.exr`, `#` standing for the frame number.
     #[arg(short, long)]
@@ -96,6 +98,7 @@ fn main() {
     let result = match cli.command {
         Command::Render(a) => farm::render(
             a.scene.as_deref(),
+            &a.defines.define,
             &a.settings,
             &a.plan,
             &a.state,

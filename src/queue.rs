@@ -72,9 +72,11 @@ fn call_failed(what: &str, s: tonic::Status) -> anyhow::Error {
 
 #[derive(Args)]
 pub struct SubmitArgs {
-    /// Scene file (TOML), or a numbered series of them (`shot/frame.####.toml` with --frames).
+    /// Scene file (TOML, or Mitsuba 3 XML), or a numbered series of them (`shot/frame.####.toml` with --frames).
     /// Absent: the embedded Cornell box.
     scene: Option<PathBuf>,
+    #[command(flatten)]
+    defines: crate::args::DefineArgs,
     #[command(flatten)]
     connect: ConnectArgs,
     #[command(flatten)]
@@ -216,7 +218,8 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
             let mut frames = Vec::new();
             for frame in args.frames.series(pattern)? {
                 let file = crate::frames::frame_path(pattern, frame);
-                let (bundle, scene) = crate::local::load_description(Some(&file))?;
+                let (bundle, scene) =
+                    crate::local::load_description(Some(&file), &args.defines.define)?;
                 crate::frames::check_series_file(&file, scene.animation.as_ref())?;
                 let settings = args.settings.apply(scene.settings);
                 let manifest = upload(
@@ -230,7 +233,8 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
             }
             frames
         } else {
-            let (bundle, scene) = crate::local::load_description(args.scene.as_deref())?;
+            let (bundle, scene) =
+                crate::local::load_description(args.scene.as_deref(), &args.defines.define)?;
             let settings = args.settings.apply(scene.settings);
             let shown = args
                 .scene

@@ -14,6 +14,7 @@
 
 pub mod bvh;
 pub mod camera;
+pub mod filter;
 pub mod geometry;
 pub mod integrator;
 pub mod light;

@@ -117,9 +117,12 @@ fn sums_of_tile(
             let sum = &mut sums[(ty * tile.width + tx) as usize];
             for index in samples.clone() {
                 let mut sampler = Sampler::new(settings.sampler, settings.seed, pixel, index);
-                // A uniform position inside the pixel: the box filter.
+                // A position drawn from the pixel filter (the box: uniform in the pixel).
                 let (u, v) = sampler.get_2d();
-                let dir = camera.direction(x as f32 + u, y as f32 + v);
+                let dir = camera.direction(
+                    scene.filter.position(x, scene.width, u),
+                    scene.filter.position(y, scene.height, v),
+                );
                 let before = stats.segments;
                 let l = radiance(scene, lights, settings, eye, dir, &mut sampler, stats);
                 stats.record_path(stats.segments - before);
@@ -282,7 +285,10 @@ pub fn paired_difference(
                             let mut sampler =
                                 Sampler::new(settings.sampler, settings.seed, pixel, index);
                             let (u, v) = sampler.get_2d();
-                            let dir = scene.camera.direction(x as f32 + u, y as f32 + v);
+                            let dir = scene.camera.direction(
+                                scene.filter.position(x, scene.width, u),
+                                scene.filter.position(y, scene.height, v),
+                            );
                             (dir, visibility(&mut sampler, dir, stats))
                         };
                     let (dir, a) = estimate(

@@ -11,8 +11,10 @@ use tessera_scene::{EnvironmentRadiance, Mesh, SceneDescription, SceneError};
 
 use crate::bvh::{Bvh, BvhPreset, Hit};
 use crate::camera::Camera;
+use crate::filter::FilterSampler;
 use crate::geometry::Triangle;
 use crate::light::environment::{Environment, EnvironmentMap, Radiance};
+use crate::light::point::{Cone, PointLight};
 use crate::light::sun::Sun;
 use crate::light::{Emitter, InfiniteLight, LightSamplers, Sky};
 use crate::material::Material;
@@ -41,6 +43,8 @@ pub struct Scene {
     pub bvh: Bvh,
     /// Some material is a cut-out: hits are tested against its opacity.
     pub has_cutouts: bool,
+    /// Where in the film a pixel's samples fall: the pixel filter.
+    pub filter: FilterSampler,
     pub warnings: Vec<String>,
 }
 
@@ -89,7 +93,9 @@ impl Scene {
             materials,
             environment,
             suns,
+            points,
             animation,
+            filter,
             mut warnings,
         } = desc;
         let mut textures: Vec<Texture> = Vec::new();
@@ -100,8 +106,8 @@ impl Scene {
             .map(|d| {
                 Material::from_desc(d, &mut |t| {
                     let key = format!(
-                        "{}|{}|{:?}|{:?}|{}",
-                        t.file, t.srgb, t.scale, t.offset, t.clamp
+                        "{}|{}|{:?}|{:?}|{}|{:?}",
+                        t.file, t.srgb, t.scale, t.offset, t.clamp, t.pattern
                     );
                     *by_key.entry(key).or_insert_with(|| {
                         let bytes = bundle.file(&t.file).unwrap_or_default();
@@ -185,6 +191,17 @@ impl Scene {
                 sun.angle,
             )));
         }
+        for p in points {
+            lights.push(InfiniteLight::Point(PointLight {
+                position: p.position,
+                intensity: p.intensity,
+                cone: p.spot.map(|s| Cone {
+                    axis: s.axis,
+                    beam: s.beam_width.to_radians(),
+                    cutoff: s.cutoff_angle.to_radians(),
+                }),
+            }));
+        }
         let sky = Sky {
             lights,
             radius: bounding_radius(&mesh.positions),
@@ -204,6 +221,7 @@ impl Scene {
             sky,
             bvh,
             has_cutouts,
+            filter: FilterSampler::new(&filter),
             warnings,
         })
     }

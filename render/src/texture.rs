@@ -1,6 +1,8 @@
-//! Image textures (PNG, JPEG): looked up at texture coordinates with bilinear filtering and
-//! wrap (or clamp) addressing. Colour maps are sRGB-encoded and decoded to linear on lookup;
-//! data maps (`map_d`) are read as they are. Texels stay 8-bit (4 bytes each) in memory.
+//! Textures: images looked up at texture coordinates with bilinear filtering and wrap (or
+//! clamp) addressing, and patterns computed from the coordinates (Mitsuba's `checkerboard`).
+//! PNG and JPEG colour maps are sRGB-encoded and decoded to linear on lookup, data maps
+//! (`map_d`, Mitsuba's `raw`) read as they are, their texels kept 8-bit (4 bytes each) in
+//! memory; OpenEXR and Radiance `.hdr` images are linear and kept as floats.
 
 use std::sync::LazyLock;
 
@@ -21,11 +23,20 @@ static SRGB_TO_LINEAR: LazyLock<[f32; 256]> = LazyLock::new(|| {
     t
 });
 
+/// A texture's values.
+enum Texels {
+    /// 8-bit RGBA, row-major from the image's top row.
+    Bytes(Vec<[u8; 4]>),
+    /// Linear RGB, row-major from the top row.
+    Floats(Vec<[f32; 3]>),
+    /// Two colours in a checkerboard of 2 × 2 squares per unit square.
+    Checkerboard { color0: Vec3A, color1: Vec3A },
+}
+
 pub struct Texture {
     width: u32,
     height: u32,
-    /// Row-major from the image's top row.
-    texels: Vec<[u8; 4]>,
+    texels: Texels,
     /// The image had an alpha channel (a `map_d` then reads alpha; without one, luminance).
     has_alpha: bool,
     srgb: bool,
@@ -37,6 +48,31 @@ pub struct Texture {
 impl Texture {
     /// Decode an image file's bytes for the texture map `r`.
     pub fn decode(bytes: &[u8], r: &TextureRef) -> Result<Texture, String> {
+        if let Some(tessera_scene::Pattern::Checkerboard { color0, color1 }) = r.pattern {
+            return Ok(Texture {
+                width: 1,
+                height: 1,
+                texels: Texels::Checkerboard { color0, color1 },
+                has_alpha: false,
+                srgb: false,
+                scale: r.scale,
+                offset: r.offset,
+                clamp: r.clamp,
+            });
+        }
+        if bytes.starts_with(&[0x76, 0x2f, 0x31, 0x01]) || bytes.starts_with(b"#?") {
+            let map = crate::radiance_map::decode(bytes, tessera_scene::MAX_TEXTURE_SIDE as usize)?;
+            return Ok(Texture {
+                width: map.width as u32,
+                height: map.height as u32,
+                texels: Texels::Floats(map.texels),
+                has_alpha: false,
+                srgb: false,
+                scale: r.scale,
+                offset: r.offset,
+                clamp: r.clamp,
+            });
+        }
         let image = image::ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
             .map_err(|e| e.to_string())?
@@ -45,7 +81,7 @@ impl Texture {
         let has_alpha = image.color().has_alpha();
         let rgba = image.into_rgba8();
         let (width, height) = rgba.dimensions();
-        let texels = rgba.pixels().map(|p| p.0).collect();
+        let texels = Texels::Bytes(rgba.pixels().map(|p| p.0).collect());
         Ok(Texture {
             width,
             height,
@@ -64,7 +100,7 @@ impl Texture {
         Texture {
             width,
             height,
-            texels,
+            texels: Texels::Bytes(texels),
             has_alpha: true,
             srgb,
             scale: [1.0, 1.0],
@@ -81,7 +117,12 @@ impl Texture {
         } else {
             (x.rem_euclid(w), y.rem_euclid(h))
         };
-        let t = self.texels[(y * w + x) as usize];
+        let i = (y * w + x) as usize;
+        let t = match &self.texels {
+            Texels::Bytes(t) => t[i],
+            Texels::Floats(f) => return Vec4::new(f[i][0], f[i][1], f[i][2], 1.0),
+            Texels::Checkerboard { .. } => unreachable!("a pattern has no texels"),
+        };
         if self.srgb {
             let lut = &*SRGB_TO_LINEAR;
             Vec4::new(
@@ -99,6 +140,12 @@ impl Texture {
     pub fn lookup(&self, uv: [f32; 2]) -> Vec4 {
         let u = uv[0] * self.scale[0] + self.offset[0];
         let v = uv[1] * self.scale[1] + self.offset[1];
+        if let Texels::Checkerboard { color0, color1 } = self.texels {
+            // Mitsuba's `checkerboard` in its coordinates (v flipped).
+            let (mu, mv) = (u - u.floor() > 0.5, (1.0 - v) - (1.0 - v).floor() > 0.5);
+            let c = if mu == mv { color0 } else { color1 };
+            return c.extend(1.0);
+        }
         let (u, v) = if self.clamp {
             (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0))
         } else {
@@ -165,6 +212,26 @@ mod tests {
         assert!((g.rgb([0.3, 0.3]).x - 0.21586).abs() < 1e-4);
         let data = Texture::from_texels(1, 1, vec![[128, 128, 128, 255]], false);
         assert!((data.rgb([0.3, 0.3]).x - 128.0 / 255.0).abs() < 1e-6);
+        // Mitsuba's checkerboard: colour 0 on [0, ½)² and [½, 1)² of its (u, 1 − v).
+        let r = TextureRef {
+            file: String::new(),
+            line: 1,
+            srgb: false,
+            scale: [1.0, 1.0],
+            offset: [0.0, 0.0],
+            clamp: false,
+            ignored_options: Vec::new(),
+            pattern: Some(tessera_scene::Pattern::Checkerboard {
+                color0: Vec3A::splat(0.4),
+                color1: Vec3A::splat(0.2),
+            }),
+        };
+        let c = Texture::decode(&[], &r).unwrap();
+        assert_eq!(c.rgb([0.1, 0.9]), Vec3A::splat(0.4), "Mitsuba (0.1, 0.1)");
+        assert_eq!(c.rgb([0.6, 0.9]), Vec3A::splat(0.2), "Mitsuba (0.6, 0.1)");
+        assert_eq!(c.rgb([0.1, 0.4]), Vec3A::splat(0.2), "Mitsuba (0.1, 0.6)");
+        assert_eq!(c.rgb([0.6, 0.4]), Vec3A::splat(0.4), "Mitsuba (0.6, 0.6)");
+        assert_eq!(c.rgb([1.1, 0.9]), Vec3A::splat(0.4), "Mitsuba (1.1, 0.1)");
         // v = 0 is the bottom row.
         let rows = Texture::from_texels(1, 2, vec![[255, 0, 0, 255], [0, 0, 255, 255]], false);
         assert_eq!(rows.rgb([0.5, 0.25]), Vec3A::new(0.0, 0.0, 1.0));

@@ -3,12 +3,13 @@
 //! scene file's folder; none may leave that folder. And the embedded default scene.
 
 use std::collections::BTreeMap;
-use std::path::{Component, Path, PathBuf};
+use std::path::{Path, PathBuf};
 
 use tessera_job::Bundle;
 use tessera_job::bundle::MAX_BUNDLE_BYTES;
 
 use crate::error::SceneError;
+use crate::paths::{join_relative, relative_path};
 
 /// A scene's name (its default output is `<name>.exr`): the file's stem, or for the usual
 /// `scene.toml` its folder's name, so that scenes in different folders do not share an output.
@@ -54,6 +55,12 @@ pub fn embedded_default() -> Bundle {
 
 /// Read a scene file and every file it references from disk.
 pub fn read(scene_path: &Path) -> Result<Bundle, SceneError> {
+    read_with(scene_path, &[])
+}
+
+/// [`read`], with the `-D name=value` parameters of a Mitsuba scene (an error for a scene of
+/// tessera's own format, which has none).
+pub fn read_with(scene_path: &Path, defines: &[(String, String)]) -> Result<Bundle, SceneError> {
     let shown = scene_path.display().to_string();
     let dir = scene_path
         .parent()
@@ -78,6 +85,17 @@ pub fn read(scene_path: &Path) -> Result<Bundle, SceneError> {
     let scene_text = String::from_utf8(text.clone())
         .map_err(|_| SceneError::new(&shown, "the scene file is not UTF-8 text"))?;
     bundle.files.insert(scene_name.clone(), text);
+    if crate::mitsuba::is_mitsuba(&scene_name) {
+        let read_one = |rel: &str, by: &str| read_file(&dir, rel, by);
+        let bundle = crate::mitsuba::read(scene_path, defines, bundle, &read_one)?;
+        return check_size(bundle, &shown);
+    }
+    if !defines.is_empty() {
+        return Err(SceneError::new(
+            &shown,
+            "-D parameters are for Mitsuba scene files (.xml); a TOML scene has none",
+        ));
+    }
     let scene = crate::config::parse(&shown, &scene_text)?;
     for (i, mesh) in scene.mesh.iter().enumerate() {
         let obj = relative_path(&shown, &format!("[[mesh]] #{} obj", i + 1), &mesh.obj)?;
@@ -111,9 +129,13 @@ pub fn read(scene_path: &Path) -> Result<Bundle, SceneError> {
             slot.insert(bytes);
         }
     }
+    check_size(bundle, &shown)
+}
+
+fn check_size(bundle: Bundle, shown: &str) -> Result<Bundle, SceneError> {
     if bundle.size() > MAX_BUNDLE_BYTES {
         return Err(SceneError::new(
-            &shown,
+            shown,
             format!(
                 "the scene's files hold {} bytes, more than the {MAX_BUNDLE_BYTES}-byte limit",
                 bundle.size()
@@ -173,70 +195,12 @@ pub(crate) fn mtllibs(obj: &[u8]) -> Vec<String> {
         .collect()
 }
 
-/// `name` relative to the folder of the file `base` (both bundle paths).
-pub(crate) fn join_relative(base: &str, name: &str) -> String {
-    match base.rfind('/') {
-        Some(i) => format!("{}/{}", &base[..i], name),
-        None => name.to_string(),
-    }
-}
-
-/// Check that `path` stays inside the scene's folder and normalise it to `/` separators.
-pub(crate) fn relative_path(file: &str, field: &str, path: &str) -> Result<String, SceneError> {
-    let p = Path::new(path);
-    let mut parts: Vec<String> = Vec::new();
-    for c in p.components() {
-        match c {
-            Component::Normal(s) => parts.push(s.to_string_lossy().into_owned()),
-            Component::CurDir => {}
-            Component::ParentDir => {
-                if parts.pop().is_none() {
-                    return Err(SceneError::new(
-                        file,
-                        format!("{field}: {path:?} leaves the scene's folder"),
-                    ));
-                }
-            }
-            Component::RootDir | Component::Prefix(_) => {
-                return Err(SceneError::new(
-                    file,
-                    format!("{field}: {path:?} is absolute; paths are relative to the scene file"),
-                ));
-            }
-        }
-    }
-    if parts.is_empty() {
-        return Err(SceneError::new(
-            file,
-            format!("{field}: {path:?} names no file"),
-        ));
-    }
-    Ok(parts.join("/"))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn paths_must_stay_inside_the_scene_folder() {
-        assert_eq!(
-            relative_path("s", "f", "a/./b/../c.obj").unwrap(),
-            "a/c.obj"
-        );
-        assert!(
-            relative_path("s", "f", "../x.obj")
-                .unwrap_err()
-                .message
-                .contains("leaves")
-        );
-        assert!(
-            relative_path("s", "f", "/etc/passwd")
-                .unwrap_err()
-                .message
-                .contains("absolute")
-        );
-        assert_eq!(join_relative("meshes/a.obj", "a.mtl"), "meshes/a.mtl");
+    fn mtllib_statements_are_found() {
         assert_eq!(
             mtllibs(b"# x\nmtllib a.mtl b.mtl\nv 0 0 0\n"),
             vec!["a.mtl", "b.mtl"]
@@ -281,5 +245,64 @@ mod tests {
         assert_eq!(scene.width, 256);
         assert!(scene.materials.iter().any(|m| m.is_emissive()));
         assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+    }
+
+    /// Every shipped Mitsuba scene loads, with triangles, a light and its film.
+    #[test]
+    fn the_shipped_mitsuba_scenes_load() {
+        for (scene, width, triangles) in [
+            ("veach-mis", 1280, 52),
+            ("cornell-box", 1024, 36),
+            ("veach-bidir", 1024, 11_000),
+            ("staircase2", 1280, 29_000),
+            ("spaceship-cockpit", 640, 80_000),
+            ("veach-ajar", 1280, 1_000),
+        ] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join("scenes/mitsuba")
+                .join(scene)
+                .join("scene.xml");
+            let bundle = read(&path).unwrap_or_else(|e| panic!("{scene}: {e}"));
+            let d = crate::load(&bundle).unwrap_or_else(|e| panic!("{scene}: {e}"));
+            println!(
+                "{scene}: {} triangles, {} materials",
+                d.mesh.triangles.len(),
+                d.materials.len()
+            );
+            for w in &d.warnings {
+                println!("  {w}");
+            }
+            assert_eq!(d.width, width, "{scene}");
+            assert!(d.mesh.triangles.len() >= triangles, "{scene}");
+            assert!(d.has_light(), "{scene}");
+        }
+    }
+
+    #[test]
+    fn defines_override_defaults_and_travel_in_the_bundle() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join("scenes/mitsuba/veach-mis/scene.xml");
+        let defines = vec![
+            ("resx".to_string(), "64".to_string()),
+            ("resy".to_string(), "36".to_string()),
+        ];
+        let bundle = read_with(&path, &defines).unwrap();
+        assert!(bundle.file(crate::mitsuba::DEFINES_FILE).is_some());
+        let d = crate::load(&bundle).unwrap();
+        assert_eq!((d.width, d.height), (64, 36));
+        let unknown = vec![("nope".to_string(), "1".to_string())];
+        let e = read_with(&path, &unknown).unwrap_err();
+        assert!(e.message.contains("-D nope"), "{e}");
+        let toml = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join("scenes/cornell-box/scene.toml");
+        assert!(read_with(&toml, &defines).is_err());
+        assert!(crate::mitsuba::parse_define("a b=1").is_err());
+        assert_eq!(
+            crate::mitsuba::parse_define("spp=16").unwrap(),
+            ("spp".into(), "16".into())
+        );
     }
 }

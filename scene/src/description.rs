@@ -85,6 +85,16 @@ pub struct TextureRef {
     pub clamp: bool,
     /// Options given but not modelled.
     pub ignored_options: Vec<String>,
+    /// A pattern computed from the coordinates instead of an image (`file` is then empty).
+    pub pattern: Option<Pattern>,
+}
+
+/// A texture computed from its (scaled and offset) coordinates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Pattern {
+    /// Mitsuba's `checkerboard`: `color0` where the fractions of u and of Mitsuba's v (1 − v)
+    /// are both below one half or both above, `color1` elsewhere; unfiltered.
+    Checkerboard { color0: Vec3A, color1: Vec3A },
 }
 
 /// A material as tessera renders it: its MTL statements interpreted.
@@ -265,8 +275,12 @@ pub struct SceneDescription {
     pub environment: Option<EnvironmentDesc>,
     /// The `[[sun]]`s: distant lights, each a cone of directions or one direction.
     pub suns: Vec<SunDesc>,
+    /// Point and spot lights (Mitsuba's `point` and `spot`).
+    pub points: Vec<PointLightDesc>,
     /// The `[animation]`: the frames and the camera of each (`camera` is its first frame's).
     pub animation: Option<Animation>,
+    /// How a pixel's samples are spread about its centre.
+    pub filter: PixelFilter,
     /// What the scene asks for that is not modelled, dropped or suspicious, in words.
     pub warnings: Vec<String>,
 }
@@ -304,11 +318,31 @@ pub struct SunDesc {
     pub angle: f32,
 }
 
+/// A point light, or with a cone a spot light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointLightDesc {
+    pub position: Vec3A,
+    /// Intensity, W/sr (≥ 0).
+    pub intensity: Vec3A,
+    pub spot: Option<SpotDesc>,
+}
+
+/// A spot light's cone: full intensity within `beam_width` of the axis, falling linearly in
+/// the angle to none at `cutoff_angle` (degrees, `0 < beam_width ≤ cutoff_angle < 180`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpotDesc {
+    /// Unit direction it shines along.
+    pub axis: Vec3A,
+    pub beam_width: f32,
+    pub cutoff_angle: f32,
+}
+
 impl SceneDescription {
-    /// Whether anything emits: an emissive material, the environment or a sun.
+    /// Whether anything emits: an emissive material, the environment, a sun or a point light.
     pub fn has_light(&self) -> bool {
         self.environment.is_some()
             || !self.suns.is_empty()
+            || !self.points.is_empty()
             || self.materials.iter().any(MaterialDesc::is_emissive)
     }
 
@@ -335,4 +369,38 @@ impl SceneDescription {
 pub fn is_degenerate([a, b, c]: [Vec3A; 3]) -> bool {
     let len = crate::unfused::cross(b - a, c - a).length();
     !(len > 0.0 && len.is_finite())
+}
+
+/// The pixel reconstruction filter, separable: a sample's offset from its pixel's centre is
+/// drawn along each axis from the filter's profile (filter importance sampling), and the sample
+/// counts for its own pixel only, so tiles stay independent.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PixelFilter {
+    /// A uniform position inside the pixel (tessera's own scenes; Mitsuba's `box`).
+    Box,
+    /// A profile of `radius` pixels given by its values on 31 equal steps of |x| in
+    /// `[0, radius)` (zero beyond): Mitsuba's discretised filter (`eval_discretized`,
+    /// include/mitsuba/core/rfilter.h), with which its CPU variants weigh their samples.
+    Steps { radius: f32, values: [f32; 31] },
+}
+
+impl PixelFilter {
+    /// Mitsuba's `tent` of `radius`: `max(0, 1 − |x| / radius)`, discretised.
+    pub fn tent(radius: f32) -> PixelFilter {
+        PixelFilter::steps(radius, |x| (1.0 - x / radius as f64).max(0.0))
+    }
+
+    /// Mitsuba's `gaussian` of `stddev` (radius `4·stddev`): `exp(−x²/2σ²)` less its value at
+    /// the radius, discretised.
+    pub fn gaussian(stddev: f32) -> PixelFilter {
+        let s = stddev as f64;
+        let radius = 4.0 * s;
+        let at = |x: f64| (-x * x / (2.0 * s * s)).exp();
+        PixelFilter::steps((4.0 * stddev).max(1e-3), |x| (at(x) - at(radius)).max(0.0))
+    }
+
+    fn steps(radius: f32, eval: impl Fn(f64) -> f64) -> PixelFilter {
+        let values = std::array::from_fn(|i| eval(radius as f64 * i as f64 / 31.0) as f32);
+        PixelFilter::Steps { radius, values }
+    }
 }

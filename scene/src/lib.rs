@@ -12,23 +12,27 @@
 
 mod animation;
 pub mod bundle;
+mod checks;
 mod config;
 mod description;
 mod error;
 mod load;
 pub mod memory;
+pub mod mitsuba;
 mod mtl;
 mod obj;
+mod paths;
 pub mod unfused;
 
 pub use animation::MAX_FRAMES;
+pub use checks::MAX_TEXTURE_SIDE;
 pub use config::{MAX_FILM_SIDE, MAX_PIXELS, MAX_TRIANGLES};
 pub use description::{
     Animation, CameraSpec, EnvironmentDesc, EnvironmentRadiance, MaterialDesc, Mesh,
-    MicrofacetDistribution, NO_INDEX, Roughness, SceneDescription, SunDesc, SurfaceModel,
-    TextureRef, is_degenerate,
+    MicrofacetDistribution, NO_INDEX, Pattern, PixelFilter, PointLightDesc, Roughness,
+    SceneDescription, SpotDesc, SunDesc, SurfaceModel, TextureRef, is_degenerate,
 };
 pub use error::SceneError;
-pub use load::{MAX_TEXTURE_SIDE, load};
+pub use load::load;
 pub use mtl::{DEFAULT_KD, alpha_from_ns};
 pub use tessera_job::Bundle;

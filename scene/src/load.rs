@@ -8,23 +8,24 @@ use glam::Vec3A;
 use tessera_job::Bundle;
 use tessera_job::bundle::MAX_BUNDLE_BYTES;
 
-use crate::bundle::{join_relative, mtllibs, relative_path};
+use crate::bundle::mtllibs;
+use crate::checks::{check_map, check_texture};
 use crate::config::{self, MAX_PIXELS, MAX_TRIANGLES, SceneFile};
 use crate::description::Animation;
 use crate::description::{
     CameraSpec, EnvironmentDesc, EnvironmentRadiance, MaterialDesc, Mesh, SceneDescription,
-    TextureRef,
 };
 use crate::error::SceneError;
 use crate::mtl::{self, DEFAULT_KD};
 use crate::obj;
-
-/// The largest side of a texture, in texels.
-pub const MAX_TEXTURE_SIDE: u32 = 1 << 14;
+use crate::paths::{join_relative, relative_path};
 
 /// Parse and check a scene from its bundle; user errors name file and line or field.
 pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
     let _loading = crate::memory::Loading::start();
+    if crate::mitsuba::is_mitsuba(&bundle.scene_file) {
+        return crate::mitsuba::load(bundle);
+    }
     let file = bundle.scene_file.as_str();
     let text = text_of(bundle, file, file)?;
     let scene_file: SceneFile = config::parse(file, text)?;
@@ -107,7 +108,9 @@ pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
         materials,
         environment,
         suns,
+        points: Vec::new(),
         animation,
+        filter: crate::description::PixelFilter::Box,
         warnings,
     };
     if !description.has_light() {
@@ -166,54 +169,6 @@ struct Libraries {
     /// Bundle path → (material name, index) in file order.
     read: HashMap<String, Vec<(String, u32)>>,
     default: Option<u32>,
-}
-
-/// Check that a texture is in the bundle and is an image tessera reads (PNG or JPEG) of a
-/// size it accepts; the error names the MTL statement.
-fn check_texture(bundle: &Bundle, mtl_file: &str, t: &TextureRef) -> Result<(), SceneError> {
-    let at = |m: String| SceneError::at(mtl_file, t.line, m);
-    let bytes = bundle.file(&t.file).ok_or_else(|| {
-        at(format!(
-            "texture {} is missing from the scene bundle",
-            t.file
-        ))
-    })?;
-    let (w, h) = image::ImageReader::new(std::io::Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| at(format!("texture {}: {e}", t.file)))?
-        .into_dimensions()
-        .map_err(|e| {
-            at(format!(
-                "texture {}: not a PNG or JPEG image tessera can read ({e})",
-                t.file
-            ))
-        })?;
-    if w == 0 || h == 0 || w > MAX_TEXTURE_SIDE || h > MAX_TEXTURE_SIDE {
-        return Err(at(format!(
-            "texture {}: {w}x{h} texels; each side must be in 1..={MAX_TEXTURE_SIDE}",
-            t.file
-        )));
-    }
-    Ok(())
-}
-
-/// An environment map is in the bundle and is an OpenEXR or a Radiance `.hdr` file by its
-/// first bytes (its texels are read where it is rendered).
-fn check_map(bundle: &Bundle, scene_file: &str, map: &str) -> Result<(), SceneError> {
-    let bytes = bundle.file(map).ok_or_else(|| {
-        SceneError::new(
-            map,
-            format!("missing from the scene bundle (referenced by {scene_file} [environment].map)"),
-        )
-    })?;
-    let exr = bytes.starts_with(&[0x76, 0x2f, 0x31, 0x01]);
-    if !(exr || bytes.starts_with(b"#?")) {
-        return Err(SceneError::new(
-            map,
-            "not an OpenEXR or a Radiance .hdr file (the environment map must be one)",
-        ));
-    }
-    Ok(())
 }
 
 /// Read (once) the MTL library `rel` named by `obj`, adding its materials.

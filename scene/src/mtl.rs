@@ -249,6 +249,7 @@ pub(crate) fn parse(
                 offset: s.offset,
                 clamp: s.clamp,
                 ignored_options: s.ignored,
+                pattern: None,
             })
         };
         match key {

@@ -1,6 +1,8 @@
 //! Helpers shared by the end-to-end and statistical tests.
 #![allow(dead_code)]
 
+pub mod reference;
+
 use std::fmt::Write as _;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

@@ -92,8 +92,8 @@ pub fn estimate_direct(
 /// `L_direct(p, o)` from emitter at infinity `i`, chosen with probability `pmf`: one direction
 /// `ω` sampled towards it, `w_l L(ω) f_r V |cosθ| / (pmf · pdf(ω))` with `pdf(ω)` per
 /// steradian and, with `mis`, the power-heuristic weight against the BSDF's density of `ω`.
-/// A delta light (a sun of angle 0) gives its irradiance from its one direction, `E f_r V
-/// |cosθ| / pmf`, weight 1: no BSDF sample can find it.
+/// A delta light (a sun of angle 0, a point or spot light) gives its irradiance from its one
+/// direction, `E f_r V |cosθ| / pmf`, weight 1: no BSDF sample can find it.
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn estimate_direct_infinite(
@@ -109,7 +109,7 @@ fn estimate_direct_infinite(
     u_point: (f32, f32),
     stats: &mut PathStats,
 ) -> Vec3A {
-    let Some(ls) = scene.sky.lights[i].sample(u_point, lights.environment_sampling) else {
+    let Some(ls) = scene.sky.lights[i].sample(sp.p, u_point, lights.environment_sampling) else {
         return Vec3A::ZERO;
     };
     if !(ls.pdf > 0.0) || ls.radiance.max_element() <= 0.0 {
@@ -123,7 +123,12 @@ fn estimate_direct_infinite(
     if f.is_black() {
         return Vec3A::ZERO;
     }
-    if visibility.occluded_to_infinity(scene, sp, ls.wi, stats) {
+    let occluded = if ls.distance.is_finite() {
+        visibility.occluded_to_point(scene, sp, ls.wi, ls.distance, stats)
+    } else {
+        visibility.occluded_to_infinity(scene, sp, ls.wi, stats)
+    };
+    if occluded {
         return Vec3A::ZERO;
     }
     let pdf_light = pmf * ls.pdf;

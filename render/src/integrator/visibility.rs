@@ -41,6 +41,23 @@ pub trait Visibility: Sync {
         stats.rays += 1;
         scene.occluded(from, wi, f32::INFINITY)
     }
+
+    /// `V(p, x_l) = 0` for a point light at `distance` along the unit direction `wi` from `sp`:
+    /// the ray stops [`SHADOW_EPSILON`] of its length short of the light.
+    #[inline]
+    fn occluded_to_point(
+        &self,
+        scene: &Scene,
+        sp: &SurfacePoint,
+        wi: Vec3A,
+        distance: f32,
+        stats: &mut PathStats,
+    ) -> bool {
+        let from = offset_ray_origin(sp.p, sp.p_error, sp.n, wi);
+        let len = (sp.p + wi * distance - from).length();
+        stats.rays += 1;
+        !(len > 0.0) || scene.occluded(from, wi, len * (1.0 - SHADOW_EPSILON))
+    }
 }
 
 /// The renderer's test: both endpoints moved off their surfaces by their rounding-error bounds

@@ -9,6 +9,7 @@
 mod distribution;
 mod emitter;
 pub mod environment;
+pub mod point;
 mod power;
 mod sampler;
 pub mod sky;

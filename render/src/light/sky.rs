@@ -1,18 +1,23 @@
-//! The emitters at infinity: the environment and the suns, the other kind of emitter beside
-//! the triangles. A ray that escapes the scene finds their radiance; direct lighting samples
-//! one of them by a direction (pdf per steradian) and traces a shadow ray to infinity.
+//! The emitters without a surface, the other kind beside the triangles: at infinity, the
+//! environment and the suns (a ray that escapes the scene finds their radiance), and the point
+//! and spot lights, which no ray can find. Direct lighting samples one of them by a direction
+//! (pdf per steradian, or a delta light's probability 1) and traces a shadow ray to infinity or
+//! to the point.
 
 use glam::Vec3A;
 use tessera_job::EnvironmentSampling;
 
 use super::environment::Environment;
+use super::point::PointLight;
 use super::sun::Sun;
 
-/// One emitter at infinity.
+/// One emitter without a surface (the name is the emitters at infinity's, the first kind).
 #[derive(Clone, Debug)]
 pub enum InfiniteLight {
     Environment(Environment),
     Sun(Sun),
+    /// A point or spot light (a delta light at a finite distance).
+    Point(PointLight),
 }
 
 /// A direction sampled towards an emitter at infinity.
@@ -24,12 +29,18 @@ pub struct SkySample {
     /// Per steradian, without the probability of having chosen the light; 1 for a delta light.
     pub pdf: f32,
     pub delta: bool,
+    /// How far the light is along `wi` (infinite for an emitter at infinity).
+    pub distance: f32,
 }
 
 impl InfiniteLight {
     #[inline]
     pub fn is_delta(&self) -> bool {
-        matches!(self, InfiniteLight::Sun(s) if s.is_delta())
+        match self {
+            InfiniteLight::Sun(s) => s.is_delta(),
+            InfiniteLight::Point(_) => true,
+            InfiniteLight::Environment(_) => false,
+        }
     }
 
     /// `L(ω)` arriving from unit direction `dir`; `camera`: for a camera ray (which may not
@@ -40,17 +51,32 @@ impl InfiniteLight {
             InfiniteLight::Environment(e) if camera && !e.visible => Vec3A::ZERO,
             InfiniteLight::Environment(e) => e.radiance(dir),
             InfiniteLight::Sun(s) => s.radiance(dir),
+            InfiniteLight::Point(_) => Vec3A::ZERO,
         }
     }
 
+    /// A direction from point `p` towards the light, from `u` in [0, 1)².
     #[inline]
-    pub fn sample(&self, u: (f32, f32), sampling: EnvironmentSampling) -> Option<SkySample> {
+    pub fn sample(
+        &self,
+        p: Vec3A,
+        u: (f32, f32),
+        sampling: EnvironmentSampling,
+    ) -> Option<SkySample> {
         match self {
             InfiniteLight::Environment(e) => e.sample(u, sampling).map(|s| SkySample {
                 wi: s.wi,
                 radiance: s.radiance,
                 pdf: s.pdf,
                 delta: false,
+                distance: f32::INFINITY,
+            }),
+            InfiniteLight::Point(light) => light.sample(p).map(|s| SkySample {
+                wi: s.wi,
+                radiance: s.irradiance,
+                pdf: 1.0,
+                delta: true,
+                distance: s.distance,
             }),
             InfiniteLight::Sun(sun) => {
                 let s = sun.sample(u);
@@ -59,6 +85,7 @@ impl InfiniteLight {
                     radiance: s.radiance,
                     pdf: s.pdf,
                     delta: sun.is_delta(),
+                    distance: f32::INFINITY,
                 })
             }
         }
@@ -77,6 +104,7 @@ impl InfiniteLight {
             InfiniteLight::Environment(e) if camera && !e.visible => (Vec3A::ZERO, 0.0),
             InfiniteLight::Environment(e) => e.radiance_and_pdf(dir, sampling),
             InfiniteLight::Sun(s) => (s.radiance(dir), s.pdf(dir)),
+            InfiniteLight::Point(_) => (Vec3A::ZERO, 0.0),
         }
     }
 
@@ -86,12 +114,13 @@ impl InfiniteLight {
         match self {
             InfiniteLight::Environment(e) => e.pdf(dir, sampling),
             InfiniteLight::Sun(s) => s.pdf(dir),
+            InfiniteLight::Point(_) => 0.0,
         }
     }
 
     /// Its "power" for the `power` light sampler: the flux it sends through a disc of the
-    /// scene's bounding radius `r` facing it, `π r² ∫ L dω` (a sun: `π r² E`), the mean of
-    /// the three channels.
+    /// scene's bounding radius `r` facing it, `π r² ∫ L dω` (a sun: `π r² E`; a point light:
+    /// its whole flux), the mean of the three channels.
     pub fn power(&self, r: f32) -> f32 {
         let disc = std::f32::consts::PI * r * r;
         match self {
@@ -99,6 +128,7 @@ impl InfiniteLight {
             InfiniteLight::Sun(s) => {
                 disc * (s.irradiance.x + s.irradiance.y + s.irradiance.z) / 3.0
             }
+            InfiniteLight::Point(p) => p.power(),
         }
     }
 }
@@ -122,7 +152,7 @@ impl Sky {
             .iter()
             .map(|l| match l {
                 InfiniteLight::Environment(e) => e.bytes(),
-                InfiniteLight::Sun(_) => 0,
+                InfiniteLight::Sun(_) | InfiniteLight::Point(_) => 0,
             })
             .sum()
     }

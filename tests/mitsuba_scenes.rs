@@ -1,0 +1,82 @@
+//! Third-party Mitsuba 3 scenes (`scenes/mitsuba`, each with its source and licence) read from
+//! their own XML and rendered by tessera, against Mitsuba 3 rendering the very same files
+//! (`tests/data/mitsuba/xml_references.sh`: 16,384 spp in 16 independent passes, `scalar_rgb`,
+//! whose pixel filter is the discretised one tessera samples). Both render at a small film: the
+//! first `<film>`'s `width` and `height` are replaced in the scene's text, the one edit both
+//! sides make. Tolerances as `tests/common/reference.rs` states them: the image mean per channel
+//! within 4 combined standard errors, every 8×8 block within 5. Fixed seed, independent sampler.
+
+mod common;
+
+use common::reference::check_against;
+use common::*;
+use tessera_job::{Bundle, SamplerKind};
+use tessera_render::Scene;
+
+/// The scene text with its first film's `width` and `height` replaced (as
+/// `xml_references.py`'s `small_film`).
+fn small_film(text: &str, width: u32, height: u32) -> String {
+    let start = text.find("<film").expect("a <film>");
+    let end = start + text[start..].find("</film>").expect("</film>");
+    let mut film = text[start..end].to_string();
+    for (name, value) in [("width", width), ("height", height)] {
+        let key = format!("<integer name=\"{name}\" value=\"");
+        let at = film
+            .find(&key)
+            .unwrap_or_else(|| panic!("the film's {name}"))
+            + key.len();
+        let close = at + film[at..].find('"').unwrap();
+        film.replace_range(at..close, &value.to_string());
+    }
+    format!("{}{film}{}", &text[..start], &text[end..])
+}
+
+fn check(name: &str, width: u32, height: u32, spp: u32) {
+    let path = repo().join("scenes/mitsuba").join(name).join("scene.xml");
+    let mut bundle: Bundle = tessera_scene::bundle::read(&path).unwrap();
+    let text = String::from_utf8(bundle.files[&bundle.scene_file].clone()).unwrap();
+    let file = bundle.scene_file.clone();
+    bundle
+        .files
+        .insert(file, small_film(&text, width, height).into_bytes());
+    let scene = Scene::load(&bundle).unwrap_or_else(|e| panic!("{name}: {e}"));
+    for w in &scene.warnings {
+        println!("{w}");
+    }
+    let mut settings = scene.settings;
+    settings.spp = spp;
+    settings.seed = 7;
+    settings.sampler = SamplerKind::Independent;
+    let film = render(&scene, &settings);
+    check_against(
+        &film,
+        &format!("scenes/mitsuba/{name} ({spp} spp)"),
+        &format!("mitsuba-{name}-mitsuba3"),
+    );
+}
+
+/// Veach's MIS plates: four glossy (rough conductor) plates of increasing roughness under four
+/// spherical lights of decreasing size and increasing radiance, `max_depth` 3.
+#[test]
+fn veach_mis_matches_mitsuba() {
+    check("veach-mis", 128, 72, 1024);
+}
+
+/// Bitterli's Cornell box: diffuse walls and boxes, one area light (cubes and rectangles).
+#[test]
+fn bitterli_cornell_box_matches_mitsuba() {
+    check("cornell-box", 64, 64, 1024);
+}
+
+/// Veach's bidirectional scene: a lamp behind glass, a rough metal, OBJ meshes.
+#[test]
+fn veach_bidir_matches_mitsuba() {
+    check("veach-bidir", 64, 64, 1024);
+}
+
+/// "Modern Hall" (staircase2): a Mitsuba 0.5 file (upgraded), rough plastic and rough metal,
+/// JPEG textures, thirteen area lights, glass.
+#[test]
+fn modern_hall_matches_mitsuba() {
+    check("staircase2", 128, 72, 1024);
+}
