@@ -80,3 +80,67 @@ fn veach_bidir_matches_mitsuba() {
 fn modern_hall_matches_mitsuba() {
     check("staircase2", 128, 72, 1024);
 }
+
+/// A tiny scene file in a temporary folder, loaded.
+fn inline_scene(dir: &TempDir, body: &str) -> Scene {
+    let xml = format!(
+        r#"<scene version="3.0.0">
+        <sensor type="perspective"><float name="fov" value="1"/>
+            <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <film type="hdrfilm"><integer name="width" value="8"/><integer name="height" value="8"/><rfilter type="box"/></film>
+        </sensor>
+        {body}
+        </scene>"#
+    );
+    let path = dir.write(&[("scene.xml", &xml)]);
+    load(&path)
+}
+
+fn centre(scene: &Scene, spp: u32) -> [f64; 3] {
+    let mut settings = scene.settings;
+    settings.spp = spp;
+    let film = render(scene, &settings);
+    let i = 4 * film.width as usize + 4;
+    film.pixel_at(i).mean()
+}
+
+/// A point light over a diffuse plane, seen head-on through a 1° field of view: the plane's
+/// radiance is `ρ/π · I / d²` (no noise: one delta light, direct light only).
+#[test]
+fn a_point_light_gives_its_inverse_square_irradiance() {
+    let dir = TempDir::new("mitsuba-point");
+    let plane = r#"<shape type="rectangle"><transform name="to_world"><scale value="10"/></transform>
+        <bsdf type="diffuse"><rgb name="reflectance" value="0.5"/></bsdf></shape>
+        <integrator type="direct"/>"#;
+    let point = format!(
+        r#"{plane}<emitter type="point"><point name="position" x="0" y="0" z="2"/><rgb name="intensity" value="8"/></emitter>"#
+    );
+    let expected = 0.5 / std::f64::consts::PI * 8.0 / 4.0;
+    let got = centre(&inline_scene(&dir, &point), 4)[0];
+    assert!((got / expected - 1.0).abs() < 1e-3, "{got} vs {expected}");
+    // A spot pointing down: full intensity on its axis; pointing away: nothing.
+    let spot = |target: &str| {
+        format!(
+            r#"{plane}<emitter type="spot"><rgb name="intensity" value="8"/><transform name="to_world"><lookat origin="0, 0, 2" target="{target}" up="0, 1, 0"/></transform></emitter>"#
+        )
+    };
+    let got = centre(&inline_scene(&dir, &spot("0, 0, 0")), 4)[0];
+    assert!((got / expected - 1.0).abs() < 1e-3, "{got} vs {expected}");
+    let away = centre(&inline_scene(&dir, &spot("3, 0, 0")), 4)[0];
+    assert_eq!(away, 0.0);
+}
+
+/// `hide_emitters`: the camera sees through an area emitter (here to the black void behind
+/// it); without it, the emitter's radiance.
+#[test]
+fn hide_emitters_lets_the_camera_see_through_emitters() {
+    let dir = TempDir::new("mitsuba-hide");
+    let scene = |hide: bool| {
+        format!(
+            r#"<integrator type="path"><boolean name="hide_emitters" value="{hide}"/></integrator>
+            <shape type="rectangle"><emitter type="area"><rgb name="radiance" value="3"/></emitter></shape>"#
+        )
+    };
+    assert_eq!(centre(&inline_scene(&dir, &scene(false)), 4), [3.0; 3]);
+    assert_eq!(centre(&inline_scene(&dir, &scene(true)), 4), [0.0; 3]);
+}

@@ -18,6 +18,9 @@ pub struct Camera {
     tan_half: f32,
     width: u32,
     height: u32,
+    /// The image is mirrored left to right (a camera-to-world transform of negative
+    /// determinant): columns grow along `−right`.
+    mirror: bool,
 }
 
 impl Camera {
@@ -42,7 +45,13 @@ impl Camera {
             tan_half: libm::tanf(vfov_degrees.to_radians() * 0.5),
             width,
             height,
+            mirror: false,
         }
+    }
+
+    /// The same camera, its image mirrored left to right if `mirror`.
+    pub fn mirrored(self, mirror: bool) -> Camera {
+        Camera { mirror, ..self }
     }
 
     /// The camera a scene file describes, for a film of `width × height` pixels.
@@ -60,6 +69,7 @@ impl Camera {
     pub fn direction(&self, fx: f32, fy: f32) -> Vec3A {
         let aspect = self.width as f32 / self.height as f32;
         let sx = (2.0 * fx / self.width as f32 - 1.0) * self.tan_half * aspect;
+        let sx = if self.mirror { -sx } else { sx };
         let sy = (1.0 - 2.0 * fy / self.height as f32) * self.tan_half;
         (self.forward + self.right * sx + self.up * sy).normalize()
     }
@@ -89,5 +99,9 @@ mod tests {
         let top = cam.direction(128.0, 0.0);
         let angle = top.dot(centre).acos().to_degrees();
         assert!((angle - 39.3077 / 2.0).abs() < 1e-3);
+        // Mirrored, the image's right is +x.
+        let mirrored = cam.clone().mirrored(true);
+        assert!(mirrored.direction(256.0, 128.0).x > 0.0);
+        assert_eq!(mirrored.direction(128.0, 0.0), cam.direction(128.0, 0.0));
     }
 }

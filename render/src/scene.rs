@@ -45,6 +45,8 @@ pub struct Scene {
     pub has_cutouts: bool,
     /// Where in the film a pixel's samples fall: the pixel filter.
     pub filter: FilterSampler,
+    /// Camera rays pass through emissive surfaces (and do not see the environment).
+    pub hide_emitters: bool,
     pub warnings: Vec<String>,
 }
 
@@ -96,6 +98,8 @@ impl Scene {
             points,
             animation,
             filter,
+            hide_emitters,
+            camera_mirrored,
             mut warnings,
         } = desc;
         let mut textures: Vec<Texture> = Vec::new();
@@ -208,7 +212,7 @@ impl Scene {
         };
         Ok(Scene {
             name,
-            camera: Camera::from_spec(&camera, width, height),
+            camera: Camera::from_spec(&camera, width, height).mirrored(camera_mirrored),
             animation,
             width,
             height,
@@ -222,6 +226,7 @@ impl Scene {
             bvh,
             has_cutouts,
             filter: FilterSampler::new(&filter),
+            hide_emitters,
             warnings,
         })
     }
@@ -276,6 +281,20 @@ impl Scene {
             h = mix64(h ^ v.to_bits() as u64);
         }
         ((h >> 40) as f32 / (1u64 << 24) as f32) < opacity
+    }
+
+    /// [`closest`](Self::closest) for a camera ray: with `hide_emitters`, emissive surfaces are
+    /// passed through (Mitsuba's `hide_emitters`: the camera sees what lies behind them).
+    #[inline]
+    pub fn closest_seen_by_camera(&self, origin: Vec3A, dir: Vec3A) -> Option<Hit> {
+        if !self.hide_emitters {
+            return self.closest(origin, dir, f32::INFINITY);
+        }
+        self.bvh
+            .closest_where(origin, dir, f32::INFINITY, |prim, b| {
+                !self.material(prim).is_emissive()
+                    && (!self.has_cutouts || self.stops(origin, dir, prim, b))
+            })
     }
 
     /// The closest surface along the ray with `0 < t < t_max` (unit `dir`), cut-outs passed

@@ -281,6 +281,12 @@ pub struct SceneDescription {
     pub animation: Option<Animation>,
     /// How a pixel's samples are spread about its centre.
     pub filter: PixelFilter,
+    /// Camera rays pass through emissive surfaces (Mitsuba's `hide_emitters`; the environment
+    /// has its own `visible`).
+    pub hide_emitters: bool,
+    /// The image is mirrored left to right (Mitsuba's camera-to-world transform of negative
+    /// determinant).
+    pub camera_mirrored: bool,
     /// What the scene asks for that is not modelled, dropped or suspicious, in words.
     pub warnings: Vec<String>,
 }

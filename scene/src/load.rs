@@ -111,6 +111,8 @@ pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
         points: Vec::new(),
         animation,
         filter: crate::description::PixelFilter::Box,
+        hide_emitters: false,
+        camera_mirrored: false,
         warnings,
     };
     if !description.has_light() {

@@ -221,7 +221,11 @@ pub fn radiance_with(
 
         // Find the next vertex.
         stats.rays += 1;
-        let Some(hit) = scene.closest(path.origin, path.dir, f32::INFINITY) else {
+        let hit = match path.from {
+            None => scene.closest_seen_by_camera(path.origin, path.dir),
+            Some(_) => scene.closest(path.origin, path.dir, f32::INFINITY),
+        };
+        let Some(hit) = hit else {
             if !scene.sky.is_empty() {
                 path.l += path.beta * escaped_radiance(scene, lights, mis, path.from, path.dir);
             }

@@ -125,7 +125,7 @@ fn interpret(
             m.kd = Vec3A::ZERO;
             m.map_kd = None;
             let roughness = if b.kind == "roughconductor" {
-                Some(roughness(b, true)?)
+                Some(roughness(b, true, warnings)?)
             } else {
                 None
             };
@@ -153,7 +153,7 @@ fn interpret(
             )?;
             let nonlinear = b.boolean_or("nonlinear", false)?;
             let roughness = if b.kind == "roughplastic" {
-                Some(roughness(b, false)?)
+                Some(roughness(b, false, warnings)?)
             } else {
                 None
             };
@@ -187,11 +187,17 @@ fn interpret(
             };
             m.kd = Vec3A::ZERO;
             m.map_kd = None;
+            if b.kind == "dielectric" && (m.ks != Vec3A::ONE || m.map_ks.is_some()) {
+                warnings.push(format!(
+                    "{}: dielectric: specular_reflectance is not modelled on smooth glass (its reflection is not scaled)",
+                    b.place_of("specular_reflectance")
+                ));
+            }
             m.model = match b.kind.as_str() {
                 "dielectric" => SurfaceModel::Dielectric { eta },
                 "roughdielectric" => SurfaceModel::RoughDielectric {
                     eta,
-                    roughness: roughness(b, true)?,
+                    roughness: roughness(b, true, warnings)?,
                 },
                 _ => SurfaceModel::ThinDielectric { eta },
             };
@@ -462,7 +468,11 @@ fn conductor_ior(b: &Object) -> Result<(Vec3A, Vec3A), SceneError> {
 }
 
 /// A rough model's distribution and `alpha` (or `alpha_u`/`alpha_v` where `anisotropic`).
-fn roughness(b: &Object, anisotropic: bool) -> Result<Roughness, SceneError> {
+fn roughness(
+    b: &Object,
+    anisotropic: bool,
+    warnings: &mut Vec<String>,
+) -> Result<Roughness, SceneError> {
     let distribution = match b.string("distribution")?.unwrap_or("beckmann") {
         "beckmann" => MicrofacetDistribution::Beckmann,
         "ggx" => MicrofacetDistribution::Ggx,
@@ -491,8 +501,13 @@ fn roughness(b: &Object, anisotropic: bool) -> Result<Roughness, SceneError> {
         } else {
             (a, a)
         };
-    if !b.boolean_or("sample_visible", true)? {
-        // Sampling changes only the noise, never the expected image.
+    // Sampling changes only the noise, never the expected image.
+    let _ = b.prop_is_given("sample_visible");
+    if alpha_u != alpha_v {
+        warnings.push(format!(
+            "{}: {}: anisotropic roughness follows tessera's shading frame (from the normal), not the surface's u direction as in Mitsuba",
+            b.at, b.kind
+        ));
     }
     Ok(Roughness {
         distribution,

@@ -183,7 +183,7 @@ pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
     })?;
     let film = sensor.children_of("film").next().cloned();
     let (width, height, filter) = film_of(film.as_deref())?;
-    let camera = camera_of(&sensor, width, height, &mut warnings)?;
+    let (camera, camera_mirrored) = camera_of(&sensor, width, height, &mut warnings)?;
     let mut settings = RenderSettings::default();
     if let Some(sampler) = sensor.children_of("sampler").next() {
         sampler.mark_used();
@@ -315,6 +315,8 @@ pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
         points,
         animation: None,
         filter,
+        hide_emitters,
+        camera_mirrored,
         warnings,
     };
     if !description.has_light() {
@@ -422,7 +424,7 @@ fn camera_of(
     width: u32,
     height: u32,
     warnings: &mut Vec<String>,
-) -> Result<CameraSpec, SceneError> {
+) -> Result<(CameraSpec, bool), SceneError> {
     match sensor.kind.as_str() {
         "perspective" => {}
         "thinlens" => warnings.push(format!(
@@ -474,7 +476,7 @@ fn finish_camera(
     fov: f64,
     axis: &str,
     aspect: f64,
-) -> Result<CameraSpec, SceneError> {
+) -> Result<(CameraSpec, bool), SceneError> {
     if !(fov > 0.0 && fov < 180.0) {
         return Err(sensor
             .place_of("fov")
@@ -514,18 +516,18 @@ fn finish_camera(
             "the camera's to_world scales (Mitsuba refuses scale factors in a camera-to-world transform)",
         ));
     }
-    if up.cross(dir).dot(left) < 0.0 {
-        return Err(sensor
-            .place_of("to_world")
-            .error("the camera's to_world mirrors the image (a negative scale): not modelled"));
-    }
+    // A negative determinant (`<scale x="-1"/>`) mirrors Mitsuba's image left to right.
+    let mirrored = up.cross(dir).dot(left) < 0.0;
     let f = |v: DVec3| Vec3A::new(v.x as f32, v.y as f32, v.z as f32);
-    Ok(CameraSpec {
-        eye: f(eye),
-        target: f(eye + dir),
-        up: f(up),
-        vfov: vfov as f32,
-    })
+    Ok((
+        CameraSpec {
+            eye: f(eye),
+            target: f(eye + dir),
+            up: f(up),
+            vfov: vfov as f32,
+        },
+        mirrored,
+    ))
 }
 
 /// The integrator's settings; returns `hide_emitters`.
@@ -566,12 +568,6 @@ fn integrator_of(
         )),
     }
     let hide = i.boolean_or("hide_emitters", false)?;
-    if hide {
-        warnings.push(format!(
-            "{}: hide_emitters hides only the environment seen directly (area emitters seen by the camera still show)",
-            i.place_of("hide_emitters")
-        ));
-    }
     Ok(hide)
 }
 
@@ -845,4 +841,138 @@ fn rotation_about_y(e: &Object) -> Result<f32, SceneError> {
             .error("an envmap's to_world other than a rotation about +y is not modelled"));
     }
     Ok(angle.to_degrees() as f32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bundle(files: &[(&str, &str)]) -> Bundle {
+        Bundle {
+            name: "t".into(),
+            scene_file: files[0].0.into(),
+            files: files
+                .iter()
+                .map(|(n, t)| (n.to_string(), t.as_bytes().to_vec()))
+                .collect(),
+        }
+    }
+
+    const SENSOR: &str = r#"<sensor type="perspective"><float name="fov" value="90"/>
+        <transform name="to_world"><lookat origin="0, 0, 5" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <film type="hdrfilm"><integer name="width" value="200"/><integer name="height" value="100"/>
+        <rfilter type="box"/></film></sensor>"#;
+
+    fn scene(body: &str) -> Result<SceneDescription, SceneError> {
+        let text = format!("<scene version=\"3.0.0\">\n{SENSOR}\n{body}\n</scene>");
+        load(&bundle(&[("s.xml", &text)]))
+    }
+
+    #[test]
+    fn shapes_emitters_and_defaults_become_the_description() {
+        let d = scene(
+            r#"<shape type="rectangle"><emitter type="area"><spectrum name="radiance" value="2"/></emitter></shape>
+            <shape type="cube"><bsdf type="twosided"><bsdf type="diffuse"><rgb name="reflectance" value="0.2, 0.4, 0.6"/></bsdf></bsdf></shape>
+            <shape type="disk"><boolean name="flip_normals" value="true"/></shape>
+            <emitter type="point"><point name="position" x="1" y="2" z="3"/><rgb name="intensity" value="5"/></emitter>
+            <emitter type="spot"><transform name="to_world"><lookat origin="0, 4, 0" target="0, 0, 0" up="0, 0, 1"/></transform></emitter>
+            <emitter type="directional"><vector name="direction" x="0" y="-1" z="0"/></emitter>
+            <integrator type="direct"/>"#,
+        )
+        .unwrap();
+        assert_eq!((d.width, d.height), (200, 100));
+        assert_eq!(d.filter, PixelFilter::Box);
+        // fov 90 along x at aspect 2: tan(vfov/2) = 1/2.
+        assert!((d.camera.vfov - 2.0 * 0.5f32.atan().to_degrees()).abs() < 1e-4);
+        assert_eq!(d.mesh.triangles.len(), 2 + 12 + 256);
+        // The emitter: Mitsuba's default BSDF of an emitter is black; a uniform spectrum's RGB.
+        let e = &d.materials[d.mesh.material_of[0] as usize];
+        assert_eq!(e.kd, Vec3A::ZERO);
+        assert!((e.ke - Vec3A::new(2.409588, 1.896582, 1.817832)).length() < 1e-5);
+        let cube = &d.materials[d.mesh.material_of[2] as usize];
+        assert!(cube.two_sided && cube.kd == Vec3A::new(0.2, 0.4, 0.6));
+        let disk = &d.materials[d.mesh.material_of[14] as usize];
+        assert!(!disk.two_sided && disk.kd == Vec3A::splat(0.5));
+        // The flipped disk faces −z: its first triangle's winding is reversed.
+        let [a, b, c] = d.mesh.vertices(14);
+        assert!(crate::unfused::cross(b - a, c - a).z < 0.0);
+        assert_eq!(d.points.len(), 2);
+        assert_eq!(d.points[0].position, Vec3A::new(1.0, 2.0, 3.0));
+        assert_eq!(d.points[0].intensity, Vec3A::splat(5.0));
+        let spot = d.points[1].spot.unwrap();
+        assert!((spot.axis - Vec3A::new(0.0, -1.0, 0.0)).length() < 1e-6);
+        assert_eq!((spot.cutoff_angle, spot.beam_width), (20.0, 15.0));
+        assert_eq!(d.suns[0].direction, Vec3A::Y, "towards the light");
+        assert_eq!(d.settings.max_depth, Some(2), "direct: two segments");
+        assert!(!d.camera_mirrored && !d.hide_emitters);
+    }
+
+    #[test]
+    fn what_is_not_modelled_is_named_with_its_line() {
+        let d = scene(
+            "<shape type=\"cube\">\n<float name=\"mystery\" value=\"1\"/></shape>\n<shape type=\"cylinder\"/>\n<emitter type=\"constant\"/>\n<shape type=\"cube\"><bsdf type=\"hair\"/></shape>",
+        )
+        .unwrap();
+        let all = d.warnings.join("\n");
+        assert!(
+            all.contains("s.xml:7: shape \"cube\": parameter `mystery` is not modelled"),
+            "{all}"
+        );
+        assert!(
+            all.contains("s.xml:8: shape \"cylinder\" is not modelled"),
+            "{all}"
+        );
+        assert!(
+            all.contains("s.xml:10: bsdf \"hair\" is not modelled"),
+            "{all}"
+        );
+    }
+
+    #[test]
+    fn bad_input_is_an_error_naming_file_and_line() {
+        let e =
+            scene("<shape type=\"obj\">\n<string name=\"filename\" value=\"nope.obj\"/></shape>")
+                .unwrap_err();
+        assert_eq!((e.file.as_str(), e.line), ("s.xml", Some(7)), "{e}");
+        let e = load(&bundle(&[(
+            "s.xml",
+            "<scene version=\"3.0.0\"><shape type=\"cube\"/></scene>",
+        )]))
+        .unwrap_err();
+        assert!(e.message.contains("no <sensor>"), "{e}");
+        let e = scene("<integrator type=\"path\">\n<integer name=\"max_depth\" value=\"0\"/></integrator><shape type=\"cube\"/>").unwrap_err();
+        assert_eq!(e.line, Some(7), "{e}");
+        let e = scene("<shape type=\"cube\"><bsdf type=\"roughconductor\">\n<string name=\"distribution\" value=\"phong\"/></bsdf></shape>").unwrap_err();
+        assert!(
+            e.message.contains("beckmann and ggx") && e.line == Some(7),
+            "{e}"
+        );
+        let e = scene("<shape type=\"cube\"><bsdf type=\"conductor\"><string name=\"material\" value=\"Unobtainium\"/></bsdf></shape>").unwrap_err();
+        assert!(e.message.contains("named conductors"), "{e}");
+    }
+
+    #[test]
+    fn a_mirroring_camera_and_hidden_emitters_are_kept() {
+        let text = SENSOR.replace("<lookat", "<scale x=\"-1\"/><lookat");
+        let xml = format!(
+            "<scene version=\"3.0.0\">{text}<integrator type=\"path\"><boolean name=\"hide_emitters\" value=\"true\"/></integrator><shape type=\"cube\"/><emitter type=\"constant\"/></scene>"
+        );
+        let d = load(&bundle(&[("s.xml", &xml)])).unwrap();
+        assert!(d.camera_mirrored && d.hide_emitters);
+        assert!(!d.environment.unwrap().visible);
+    }
+
+    #[test]
+    fn gaussian_and_tent_filters_are_mitsubas_discretised_profiles() {
+        let PixelFilter::Steps { radius, values } = PixelFilter::gaussian(0.5) else {
+            panic!()
+        };
+        assert_eq!(radius, 2.0);
+        // Mitsuba: eval_discretized(0.5) = eval(2 · 7 / 31) = 0.66496.
+        assert!((values[7] - 0.66496).abs() < 2e-3, "{}", values[7]);
+        let PixelFilter::Steps { values, .. } = PixelFilter::tent(1.0) else {
+            panic!()
+        };
+        assert!((values[15] - 0.51613).abs() < 1e-4, "{}", values[15]);
+    }
 }
