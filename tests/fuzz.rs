@@ -1,5 +1,5 @@
 //! Mutational fuzzing of everything the outside world can hand us: the scene loader (TOML +
-//! OBJ + MTL) and every RPC message the coordinator accepts. `cargo fuzz` needs a nightly
+//! OBJ + MTL, and Mitsuba 3 XML) and every RPC message the coordinator accepts. `cargo fuzz` needs a nightly
 //! toolchain, which this project's machines cannot fetch, so this is an equivalent on stable
 //! Rust: a seeded mutator (bit flips, random bytes, insertions, deletions, duplications, and a
 //! dictionary of hostile tokens) over valid seed inputs, each input run under `catch_unwind`.
@@ -75,6 +75,23 @@ const TOKENS: &[&str] = &[
     "[[mesh]]\nobj = \"m.obj\"\n",
     "\u{fffd}",
     "\0",
+    "<",
+    ">",
+    "/>",
+    "$",
+    "$spp",
+    "<include filename=\"../x.xml\"/>",
+    "<include filename=\"scene.xml\"/>",
+    "<ref id=\"nope\"/>",
+    "<float name=\"fov\" value=\"nan\"/>",
+    "<integer name=\"width\" value=\"0\"/>",
+    "<scale x=\"-1\"/>",
+    "<scale value=\"0\"/>",
+    "<emitter type=\"point\"/>",
+    "<emitter type=\"spot\"><float name=\"cutoff_angle\" value=\"0\"/></emitter>",
+    "<shape type=\"cube\"/>",
+    "<bsdf type=\"roughconductor\"><float name=\"alpha\" value=\"0\"/></bsdf>",
+    "<rgb name=\"radiance\" value=\"1e39\"/>",
 ];
 
 fn mutate(rng: &mut Rng, input: &[u8]) -> Vec<u8> {
@@ -128,6 +145,8 @@ fn seed_bundles() -> Vec<Bundle> {
         "scenes/three-lights/scene.toml",
         "scenes/hard/degenerate/scene.toml",
         "scenes/hard/dynamic-range/both.toml",
+        "scenes/mitsuba/cornell-box/scene.xml",
+        "scenes/mitsuba/veach-ajar/scene.xml",
     ] {
         out.push(tessera_scene::bundle::read(&repo().join(s)).unwrap());
     }

@@ -59,7 +59,7 @@ fn check(name: &str, width: u32, height: u32, spp: u32) {
 /// spherical lights of decreasing size and increasing radiance, `max_depth` 3.
 #[test]
 fn veach_mis_matches_mitsuba() {
-    check("veach-mis", 128, 72, 1024);
+    check("veach-mis", 128, 72, 2048);
 }
 
 /// Bitterli's Cornell box: diffuse walls and boxes, one area light (cubes and rectangles).
@@ -71,7 +71,7 @@ fn bitterli_cornell_box_matches_mitsuba() {
 /// Veach's bidirectional scene: a lamp behind glass, a rough metal, OBJ meshes.
 #[test]
 fn veach_bidir_matches_mitsuba() {
-    check("veach-bidir", 64, 64, 1024);
+    check("veach-bidir", 64, 64, 2048);
 }
 
 /// "Modern Hall" (staircase2): a Mitsuba 0.5 file (upgraded), rough plastic and rough metal,
@@ -79,6 +79,20 @@ fn veach_bidir_matches_mitsuba() {
 #[test]
 fn modern_hall_matches_mitsuba() {
     check("staircase2", 128, 72, 1024);
+}
+
+/// The spaceship's cockpit (its front section): a rough dielectric canopy (GGX), rough plastic
+/// (`nonlinear`) and rough metal given by `eta` and `k`, a Mitsuba 0.5 file, `max_depth` 10.
+#[test]
+fn spaceship_cockpit_matches_mitsuba() {
+    check("spaceship-cockpit", 128, 72, 1024);
+}
+
+/// Veach's "ajar" room (its teapots left out): lit only through a door ajar, JPEG textures
+/// (one named with a space), a checkerboard on a rough conductor's reflectance with a `to_uv`.
+#[test]
+fn veach_ajar_matches_mitsuba() {
+    check("veach-ajar", 128, 72, 2048);
 }
 
 /// A tiny scene file in a temporary folder, loaded.

@@ -176,7 +176,14 @@ fn interpret(
             )?;
             m.tf = match b.color("specular_transmittance")? {
                 None => Vec3A::ONE,
-                Some(ColorParam::Constant(c)) => vec3(c),
+                Some(ColorParam::Constant(c)) if c.iter().all(|v| (0.0..=1.0).contains(v)) => {
+                    vec3(c)
+                }
+                Some(ColorParam::Constant(c)) => {
+                    return Err(b.place_of("specular_transmittance").error(format!(
+                        "specular_transmittance: {c:?}: each channel must be in [0, 1]"
+                    )));
+                }
                 Some(ColorParam::Texture(t)) => {
                     warnings.push(format!(
                         "{}: a texture on specular_transmittance is not modelled: its mean is used",
@@ -245,10 +252,11 @@ fn set_color(
     match b.color(name)? {
         None => *constant = Vec3A::splat(default as f32),
         Some(ColorParam::Constant(c)) => {
-            if c.iter().any(|&v| v < 0.0) {
-                return Err(b
-                    .place_of(name)
-                    .error(format!("{name}: {c:?} has a negative channel")));
+            // As Mitsuba ("Invalid RGB reflectance value"): a reflectance is within [0, 1].
+            if c.iter().any(|&v| !(0.0..=1.0).contains(&v)) {
+                return Err(b.place_of(name).error(format!(
+                    "{name}: {c:?}: each channel of a reflectance must be in [0, 1]"
+                )));
             }
             *constant = vec3(c);
         }
@@ -276,7 +284,12 @@ fn texture(
         let colour = |name: &str, default: f32| -> Result<Vec3A, SceneError> {
             match t.color(name)? {
                 None => Ok(Vec3A::splat(default)),
-                Some(ColorParam::Constant(c)) => Ok(vec3(c)),
+                Some(ColorParam::Constant(c)) if c.iter().all(|v| (0.0..=1.0).contains(v)) => {
+                    Ok(vec3(c))
+                }
+                Some(ColorParam::Constant(c)) => Err(t
+                    .place_of(name)
+                    .error(format!("{name}: {c:?}: each channel must be in [0, 1]"))),
                 Some(ColorParam::Texture(inner)) => Err(inner.at.error(format!(
                     "checkerboard {name}: a texture inside a checkerboard is not modelled"
                 ))),
@@ -415,7 +428,7 @@ fn ior(b: &Object, name: &str, default: &str) -> Result<f64, SceneError> {
         });
     }
     match b.float(name)? {
-        Some(v) if v > 0.0 => Ok(v),
+        Some(v) if v > 0.0 && (v as f32).is_finite() => Ok(v),
         Some(v) => Err(b.place_of(name).error(format!("{name}: {v} must be > 0"))),
         None => Ok(named(default).expect("default IOR is named")),
     }
@@ -440,7 +453,15 @@ fn conductor_ior(b: &Object) -> Result<(Vec3A, Vec3A), SceneError> {
     let given = |name: &str, default: f64| -> Result<Vec3A, SceneError> {
         match b.color(name)? {
             None => Ok(Vec3A::splat(default as f32)),
-            Some(ColorParam::Constant(c)) => Ok(vec3(c)),
+            Some(ColorParam::Constant(c)) => {
+                let v = vec3(c);
+                if !(v.is_finite() && v.min_element() >= 0.0) {
+                    return Err(b
+                        .place_of(name)
+                        .error(format!("{name}: {c:?} must be finite and ≥ 0")));
+                }
+                Ok(v)
+            }
             Some(ColorParam::Texture(t)) => Err(t.at.error(format!(
                 "{name}: a texture on a conductor's {name} is not modelled"
             ))),
@@ -485,10 +506,13 @@ fn roughness(
     let alpha = |name: &str, default: f64| -> Result<f32, SceneError> {
         match b.color(name)? {
             None => Ok(default as f32),
-            Some(ColorParam::Constant(c)) if c[0] >= 0.0 => Ok((c[0] as f32).max(1e-4)),
+            // Mitsuba clamps it to 1e-4 (include/mitsuba/render/microfacet.h).
+            Some(ColorParam::Constant(c)) if (0.0..=1e4).contains(&c[0]) => {
+                Ok((c[0] as f32).max(1e-4))
+            }
             Some(ColorParam::Constant(c)) => Err(b
                 .place_of(name)
-                .error(format!("{name}: {} must be ≥ 0", c[0]))),
+                .error(format!("{name}: {} must be in [0, 1e4]", c[0]))),
             Some(ColorParam::Texture(t)) => Err(t.at.error(format!(
                 "{name}: a texture on the roughness is not modelled"
             ))),

@@ -519,15 +519,23 @@ fn finish_camera(
     // A negative determinant (`<scale x="-1"/>`) mirrors Mitsuba's image left to right.
     let mirrored = up.cross(dir).dot(left) < 0.0;
     let f = |v: DVec3| Vec3A::new(v.x as f32, v.y as f32, v.z as f32);
-    Ok((
-        CameraSpec {
-            eye: f(eye),
-            target: f(eye + dir),
-            up: f(up),
-            vfov: vfov as f32,
-        },
-        mirrored,
-    ))
+    let spec = CameraSpec {
+        eye: f(eye),
+        target: f(eye + dir),
+        up: f(up),
+        vfov: vfov as f32,
+    };
+    if !spec.eye.is_finite() {
+        return Err(sensor
+            .place_of("to_world")
+            .error("the camera's position is beyond single precision"));
+    }
+    crate::animation::check_camera(&spec).map_err(|(field, why)| {
+        sensor
+            .place_of("to_world")
+            .error(format!("the camera's {field}: {why}"))
+    })?;
+    Ok((spec, mirrored))
 }
 
 /// The integrator's settings; returns `hide_emitters`.
@@ -688,7 +696,7 @@ fn lights_at_infinity(
                     .ok_or_else(|| e.at.error("envmap needs a filename"))?;
                 let file = resolve_file(e.place_of("filename"), name, exists)?;
                 let scale = e.float_or("scale", 1.0)?;
-                if !(scale >= 0.0) {
+                if !(scale >= 0.0 && (scale as f32).is_finite()) {
                     return Err(e
                         .place_of("scale")
                         .error(format!("scale {scale} must be ≥ 0")));
@@ -784,6 +792,11 @@ fn point_light(e: &Object, warnings: &mut Vec<String>) -> Result<PointLightDesc,
         Some(c) => constant(c, e, "intensity")?,
     };
     let f = |v: DVec3| Vec3A::new(v.x as f32, v.y as f32, v.z as f32);
+    if !f(position).is_finite() {
+        return Err(e
+            .at
+            .error("the light's position is beyond single precision"));
+    }
     let spot = if e.kind == "spot" {
         let cutoff = e.float_or("cutoff_angle", 20.0)?;
         let beam = e.float_or("beam_width", cutoff * 0.75)?;

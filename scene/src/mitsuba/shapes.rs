@@ -205,13 +205,23 @@ pub fn append(
         mesh.uvs.extend(t.uvs.iter().map(|&[u, v]| [u, 1.0 - v]));
     }
     let n_base = mesh.normals.len() as u32;
+    // Vertex normals placed by the inverse transpose; a shape any of whose normals does not
+    // survive (zero, or a transform that collapses an axis) shades with its faces' normals.
+    let normals: Vec<Vec3A> = if has_n {
+        t.normals
+            .iter()
+            .map(|&n| {
+                let n = normal_matrix.transform_vector3(n).normalize_or_zero();
+                let n = f32v(if flip { -n } else { n });
+                if n.length() > 0.0 { n.normalize() } else { n }
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let has_n = has_n && normals.iter().all(|n| n.is_finite() && n.length() > 0.5);
     if has_n {
-        mesh.normals.extend(t.normals.iter().map(|&n| {
-            let n = normal_matrix.transform_vector3(n).normalize_or_zero();
-            let n = if flip { -n } else { n };
-            let n = f32v(n);
-            if n.length() > 0.0 { n.normalize() } else { n }
-        }));
+        mesh.normals.extend(normals);
     }
     let mut dropped = 0;
     for &[a, b, c] in &t.triangles {
