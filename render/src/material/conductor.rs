@@ -54,6 +54,7 @@ impl Conductor {
 #[allow(clippy::excessive_precision, clippy::approx_constant)]
 mod tests {
     use super::*;
+    use crate::material::vectors::close;
 
     fn sph(theta: f32, phi: f32) -> Vec3A {
         let (t, p) = (theta.to_radians(), phi.to_radians());
@@ -63,10 +64,6 @@ mod tests {
     /// Mitsuba 3.9.1's RGB `Au` (research 34 §3a).
     pub const AU_ETA: Vec3A = Vec3A::new(0.143036, 0.375307, 1.442045);
     pub const AU_K: Vec3A = Vec3A::new(3.982997, 2.385556, 1.603359);
-
-    fn close(a: Vec3A, b: Vec3A, rel: f32) -> bool {
-        (a - b).abs().max_element() <= rel * b.abs().max_element().max(1e-6)
-    }
 
     #[test]
     fn the_default_conductor_is_a_perfect_mirror_white_furnace() {

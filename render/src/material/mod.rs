@@ -28,6 +28,8 @@ mod rough_conductor;
 mod rough_dielectric;
 mod rough_plastic;
 mod thin_dielectric;
+#[cfg(test)]
+mod vectors;
 
 use glam::Vec3A;
 use tessera_scene::{MaterialDesc, SurfaceModel};

@@ -128,45 +128,20 @@ impl Plastic {
 )]
 mod tests {
     use super::*;
+    use crate::material::vectors::{self, EvalRow};
 
     /// Mitsuba's default `eta`: polypropylene 1.49 over air 1.000277.
     const ETA: f32 = 1.49 / 1.000277;
 
-    fn close(a: Vec3A, b: Vec3A, rel: f32) -> bool {
-        (a - b).abs().max_element() <= rel * b.abs().max_element().max(1e-6)
-    }
-
-    fn check_eval(b: &Plastic, rows: &[([f32; 3], [f32; 3], [f32; 3], f32)]) {
-        for &(wo, wi, eval, pdf) in rows {
-            let (wo, wi) = (Vec3A::from(wo), Vec3A::from(wi));
-            let got = b.f(wo, wi).value() * wi.z.max(0.0);
-            assert!(
-                close(got, Vec3A::from(eval), 1e-4),
-                "{wo} {wi}: {got} vs {eval:?}"
-            );
-            let p = b.pdf(wo, wi);
-            assert!(
-                (p - pdf).abs() <= 1e-4 * pdf.max(1e-6),
-                "{wo} {wi}: {p} vs {pdf}"
-            );
-        }
+    fn check_eval(b: &Plastic, rows: &[EvalRow]) {
+        vectors::check_eval(rows, |wo, wi| b.f(wo, wi), |wo, wi| b.pdf(wo, wi));
     }
 
     fn check_sample(b: &Plastic, rows: &[([f32; 3], f32, [f32; 3], f32, [f32; 3], bool)]) {
         for &(wo, uc, wi, pdf, weight, delta) in rows {
             let s = b.sample(Vec3A::from(wo), uc, (0.3, 0.7)).unwrap();
             assert_eq!(s.delta, delta);
-            assert!(
-                (s.wi - Vec3A::from(wi)).length() < 1e-5,
-                "{} vs {wi:?}",
-                s.wi
-            );
-            assert!((s.pdf - pdf).abs() <= 1e-4 * pdf, "{} vs {pdf}", s.pdf);
-            assert!(
-                close(s.weight, Vec3A::from(weight), 1e-4),
-                "{} vs {weight:?}",
-                s.weight
-            );
+            vectors::check_sample(&s, wi, pdf, weight, 1e-5, 1e-4);
         }
     }
 

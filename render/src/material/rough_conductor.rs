@@ -94,6 +94,7 @@ impl RoughConductor {
 #[allow(clippy::excessive_precision, clippy::approx_constant)]
 mod tests {
     use super::*;
+    use crate::material::vectors::{self, EvalRow};
     use tessera_scene::{MicrofacetDistribution, Roughness};
 
     const CU_ETA: Vec3A = Vec3A::new(0.201005, 0.923750, 1.102215);
@@ -120,28 +121,11 @@ mod tests {
         }
     }
 
-    fn close(a: Vec3A, b: Vec3A, rel: f32) -> bool {
-        (a - b).abs().max_element() <= rel * b.abs().max_element().max(1e-6)
-    }
-
-    /// (wo, wi, Mitsuba's eval = f·cosθi, pdf) rows of research 34 §4; Mitsuba's `wi` is our
-    /// `wo`.
-    type Row = ([f32; 3], [f32; 3], [f32; 3], f32);
+    /// (wo, wi, Mitsuba's eval = f·cosθi, pdf) rows of research 34 §4.
+    type Row = EvalRow;
 
     fn check_eval(b: &RoughConductor, rows: &[Row]) {
-        for &(wo, wi, eval, pdf) in rows {
-            let (wo, wi) = (Vec3A::from(wo), Vec3A::from(wi));
-            let got = b.f(wo, wi).value() * wi.z.max(0.0);
-            assert!(
-                close(got, Vec3A::from(eval), 1e-4),
-                "{wo} {wi}: {got} vs {eval:?}"
-            );
-            let p = b.pdf(wo, wi);
-            assert!(
-                (p - pdf).abs() <= 1e-4 * pdf.max(1e-6),
-                "{wo} {wi}: pdf {p} vs {pdf}"
-            );
-        }
+        vectors::check_eval(rows, |wo, wi| b.f(wo, wi), |wo, wi| b.pdf(wo, wi));
     }
 
     /// (wo, u, Mitsuba's wi, pdf, weight).
@@ -150,17 +134,7 @@ mod tests {
     fn check_sample(b: &RoughConductor, rows: &[SampleRow]) {
         for &(wo, u, wi, pdf, weight) in rows {
             let s = b.sample(Vec3A::from(wo), 0.5, u).unwrap();
-            assert!(
-                (s.wi - Vec3A::from(wi)).length() < 2e-4,
-                "{} vs {wi:?}",
-                s.wi
-            );
-            assert!((s.pdf - pdf).abs() <= 1e-3 * pdf, "pdf {} vs {pdf}", s.pdf);
-            assert!(
-                close(s.weight, Vec3A::from(weight), 1e-3),
-                "{} vs {weight:?}",
-                s.weight
-            );
+            vectors::check_sample(&s, wi, pdf, weight, 2e-4, 1e-3);
         }
     }
 

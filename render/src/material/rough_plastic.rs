@@ -197,13 +197,10 @@ impl<'a> RoughPlastic<'a> {
 )]
 mod tests {
     use super::*;
+    use crate::material::vectors::{self, EvalRow};
     use tessera_scene::MicrofacetDistribution;
 
     const ETA: f32 = 1.49 / 1.000277;
-
-    fn close(a: Vec3A, b: Vec3A, rel: f32) -> bool {
-        (a - b).abs().max_element() <= rel * b.abs().max_element().max(1e-6)
-    }
 
     /// Research 34 §6a: Mitsuba 3.9.1's own tables, backed out of its `eval`.
     const BECKMANN_01: [f32; 64] = [
@@ -242,38 +239,14 @@ mod tests {
         }
     }
 
-    type Row = ([f32; 3], [f32; 3], [f32; 3], f32);
-
-    fn check_eval(b: &RoughPlastic, rows: &[Row]) {
-        for &(wo, wi, eval, pdf) in rows {
-            let (wo, wi) = (Vec3A::from(wo), Vec3A::from(wi));
-            let got = b.f(wo, wi).value() * wi.z.max(0.0);
-            assert!(
-                close(got, Vec3A::from(eval), 1e-4),
-                "{wo} {wi}: {got} vs {eval:?}"
-            );
-            let p = b.pdf(wo, wi);
-            assert!(
-                (p - pdf).abs() <= 1e-4 * pdf.max(1e-6),
-                "{wo} {wi}: {p} vs {pdf}"
-            );
-        }
+    fn check_eval(b: &RoughPlastic, rows: &[EvalRow]) {
+        vectors::check_eval(rows, |wo, wi| b.f(wo, wi), |wo, wi| b.pdf(wo, wi));
     }
 
     fn check_sample(b: &RoughPlastic, rows: &[([f32; 3], f32, [f32; 3], f32, [f32; 3])]) {
         for &(wo, uc, wi, pdf, weight) in rows {
             let s = b.sample(Vec3A::from(wo), uc, (0.3, 0.7)).unwrap();
-            assert!(
-                (s.wi - Vec3A::from(wi)).length() < 2e-4,
-                "{} vs {wi:?}",
-                s.wi
-            );
-            assert!((s.pdf - pdf).abs() <= 1e-3 * pdf, "{} vs {pdf}", s.pdf);
-            assert!(
-                close(s.weight, Vec3A::from(weight), 1e-3),
-                "{} vs {weight:?}",
-                s.weight
-            );
+            vectors::check_sample(&s, wi, pdf, weight, 2e-4, 1e-3);
         }
     }
 

@@ -176,7 +176,7 @@ pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
     let scene = &parsed.scene;
     let exists = |p: &str| bundle.file(p).is_some();
 
-    let sensor = first_of(scene, "sensor", &mut warnings)?.ok_or_else(|| {
+    let sensor = first_of(scene, "sensor", &mut warnings).ok_or_else(|| {
         scene
             .at
             .error("the scene has no <sensor> (tessera renders a perspective camera)")
@@ -328,11 +328,7 @@ pub fn load(bundle: &Bundle) -> Result<SceneDescription, SceneError> {
 }
 
 /// The first child of `tag`; a warning names any other.
-fn first_of(
-    scene: &Object,
-    tag: &str,
-    warnings: &mut Vec<String>,
-) -> Result<Option<Rc<Object>>, SceneError> {
+fn first_of(scene: &Object, tag: &str, warnings: &mut Vec<String>) -> Option<Rc<Object>> {
     let mut all = scene.children_of(tag);
     let first = all.next().cloned();
     for other in all {
@@ -344,7 +340,7 @@ fn first_of(
     if let Some(f) = &first {
         f.mark_used();
     }
-    Ok(first)
+    first
 }
 
 /// The film's size and its pixel filter.
@@ -544,7 +540,7 @@ fn integrator_of(
     settings: &mut RenderSettings,
     warnings: &mut Vec<String>,
 ) -> Result<bool, SceneError> {
-    let Some(i) = first_of(scene, "integrator", warnings)? else {
+    let Some(i) = first_of(scene, "integrator", warnings) else {
         return Ok(false);
     };
     let max_depth = |i: &Object| -> Result<Option<u32>, SceneError> {
