@@ -11,7 +11,7 @@ use crate::settings::RenderSettings;
 /// different bits (a formula, a draw order, a rounding): journals and workers of another
 /// estimator version are refused rather than merged into one image. `tessera-render` pins the
 /// bits of a small render to this number in a test, so a change that forgets the bump fails.
-pub const ESTIMATOR_VERSION: u32 = 6;
+pub const ESTIMATOR_VERSION: u32 = 7;
 
 /// What a job is: the scene's bytes, its film, the settings, and the plan's shape.
 #[derive(Clone, Debug, PartialEq, Eq)]

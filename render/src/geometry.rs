@@ -242,8 +242,7 @@ fn hit_from_edges(
 }
 
 /// Whether the scaled distance `t_scaled = t · det` of a hit (`det ≠ 0`) lies in `(0, t_max)`,
-/// compared without dividing: the watertight test's range check (the leaf blocks' too, for a
-/// range that has shrunk since a block was tested).
+/// compared without dividing: the watertight test's range check.
 #[inline]
 pub(crate) fn scaled_distance_in_range(t_scaled: f32, det: f32, t_max: f32) -> bool {
     if det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det) {

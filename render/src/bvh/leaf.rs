@@ -11,7 +11,7 @@
 
 use glam::{BVec4A, Vec3A, Vec4};
 
-use crate::geometry::{PreparedRay, gamma, scaled_distance_in_range};
+use crate::geometry::{PreparedRay, gamma};
 
 /// A leaf's triangles in lanes (module doc).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -20,17 +20,13 @@ pub struct TriangleBlock {
     f: [f32; 28],
 }
 
-/// The triangles of a block one pass found hit: a bit per lane, each lane's distance and
-/// barycentrics, and what its range checks need again when the range has shrunk since (the
-/// closest-hit traversal takes the lanes in order, each against the closest distance found so
-/// far).
+/// The triangles of a block one pass found hit: a bit per lane, and each lane's distance and
+/// barycentrics.
 #[derive(Clone, Copy, Debug)]
 pub struct BlockHits {
     mask: u32,
     t: Vec4,
     b: [Vec4; 3],
-    t_scaled: Vec4,
-    det: Vec4,
 }
 
 impl BlockHits {
@@ -38,8 +34,6 @@ impl BlockHits {
         mask: 0,
         t: Vec4::ZERO,
         b: [Vec4::ZERO; 3],
-        t_scaled: Vec4::ZERO,
-        det: Vec4::ZERO,
     };
 
     /// Lane `k`'s distance and barycentrics (a hit within the range the block was tested
@@ -47,14 +41,6 @@ impl BlockHits {
     #[inline(always)]
     pub fn hit(&self, k: usize) -> (f32, [f32; 3]) {
         (self.t[k], [self.b[0][k], self.b[1][k], self.b[2][k]])
-    }
-
-    /// Whether lane `k`'s hit is also one within `(0, t_max)`, for `t_max` below the range the
-    /// block was tested with: the one-triangle test's range checks (its other checks do not
-    /// depend on the range) on the lane's values.
-    #[inline(always)]
-    pub fn within(&self, k: usize, t_max: f32) -> bool {
-        scaled_distance_in_range(self.t_scaled[k], self.det[k], t_max) && self.t[k] < t_max
     }
 
     /// The lanes hit, in order.
@@ -181,8 +167,6 @@ impl TriangleBlock {
             mask: hit.bitmask() & valid,
             t,
             b: [e0 * inv_det, e1 * inv_det, e2 * inv_det],
-            t_scaled,
-            det,
         }
     }
 }
@@ -223,8 +207,7 @@ mod tests {
     /// Blocks of one to three triangles — random, degenerate, and axis-aligned ones on a grid
     /// that rays along the axes meet exactly at a vertex or an edge (edge functions exactly
     /// zero, the double-precision case) — against rays from everywhere, over the whole line
-    /// and over short ranges: each lane's answer is the one-triangle test's, bit for bit, both
-    /// for the range the block was tested with and for a shorter one (`within`).
+    /// and over short ranges: each lane's answer is the one-triangle test's, bit for bit.
     #[test]
     fn each_lane_is_the_one_triangle_test_bit_for_bit() {
         let mut next = crate::bvh::lcg(0x0b10_c4ed);
@@ -289,15 +272,6 @@ mod tests {
                     assert_eq!(b.map(f32::to_bits), one.b.map(f32::to_bits), "case {case}");
                     if grid && b.contains(&0.0) {
                         exact_zero_cases += 1;
-                    }
-                    for shorter in [one.t, one.t * 1.000_001, one.t * 0.5] {
-                        if shorter < t_max {
-                            assert_eq!(
-                                hits.within(lane, shorter),
-                                one_triangle.intersect(&ray, shorter).is_some(),
-                                "case {case} lane {lane} range {shorter}"
-                            );
-                        }
                     }
                 }
                 assert_eq!(

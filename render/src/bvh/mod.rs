@@ -5,7 +5,12 @@
 //!
 //! The traversal's box test is conservative (pbrt-v4's), and hits are decided by the
 //! triangle test alone, whose `t` is conservatively positive: geometry however close to a
-//! ray's origin is found, at any scale.
+//! ray's origin is found, at any scale. The closest hit is the minimum of (distance, triangle
+//! index) over the triangles the one-triangle test finds on the ray's range, so triangles hit
+//! at the same distance (a ray through an edge they share) resolve to the lower index,
+//! whatever order a kernel visits them in and however the tree was built: a test compares
+//! both kernels on the trees of every preset with the brute force, on 1.2 million rays that
+//! graze edges and corners.
 
 use std::time::Duration;
 
@@ -174,36 +179,40 @@ impl Bvh {
     ) -> Option<Hit> {
         let ray = PreparedRay::new(origin, dir);
         let box_ray = BoxRay::new(origin, dir);
-        let mut best: Option<Hit> = None;
+        // The best hit so far: its distance, its slot in leaf order (none yet: `usize::MAX`)
+        // and its barycentrics.
+        let (mut best_t, mut best_i, mut best_b) = (f32::INFINITY, usize::MAX, [0.0; 3]);
         let (mut fixed, mut heap) = (node8::fixed_stack(), Vec::new());
         let stack = node8::stack_for(self.depth, &mut fixed, &mut heap);
-        node8::closest::<AVX2>(&self.nodes, stack, t_max, &box_ray, |b, count, t_leaf| {
+        node8::closest::<AVX2>(&self.nodes, stack, t_max, &box_ray, |b, count, t_best| {
             let block = &self.blocks[b];
-            let hits = block.intersect(&ray, t_leaf, count);
-            let mut found = None::<f32>;
+            // Lanes beyond `t_best` lose to the best hit whatever the test says of them; the
+            // range is enlarged so that no lane at `t_best` or nearer is dropped by the
+            // rounding of its scaled range check, and on those lanes the test with this
+            // range is the test with `t_max` (the checks are monotonic in the range).
+            let hits = block.intersect(&ray, (t_best * tie_scale()).min(t_max), count);
+            let mut found = false;
             for k in hits.lanes() {
-                // Until a lane of this leaf is hit, the range is the one the block was tested
-                // with; after, a later lane is checked against the closer hit.
-                if found.is_some_and(|t_best| !hits.within(k, t_best)) {
-                    continue;
-                }
                 let (t, barycentrics) = hits.hit(k);
                 let i = block.first() as usize + k;
+                // The minimum of (t, triangle in the caller's numbering): the same hit
+                // whatever order the tree is walked in, or however it was built. (No hit
+                // yet: `best_t` is infinite, and a hit's `t` is finite.)
+                if t > best_t || (t == best_t && self.order[i] >= self.order[best_i]) {
+                    continue;
+                }
                 if !accept(self.order[i], barycentrics) {
                     continue;
                 }
-                best = Some(Hit {
-                    prim: i as u32,
-                    t,
-                    b: barycentrics,
-                });
-                found = Some(t);
+                (best_t, best_i, best_b) = (t, i, barycentrics);
+                found = true;
             }
-            found
+            found.then_some(best_t)
         });
-        best.map(|h| Hit {
-            prim: self.order[h.prim as usize],
-            ..h
+        (best_i != usize::MAX).then(|| Hit {
+            prim: self.order[best_i],
+            t: best_t,
+            b: best_b,
         })
     }
 
@@ -268,6 +277,14 @@ impl Bvh {
                 .any(|k| accept(self.order[block.first() as usize + k], hits.hit(k).1))
         })
     }
+}
+
+/// `1 + 2γ₃`: the enlargement of the closest distance so far with which a leaf is tested. A
+/// lane's `t` is its scaled distance times the rounded inverse of its determinant, and its
+/// range check compares that scaled distance with the rounded `range · det`: enlarged by
+/// this factor, a range never drops a lane whose `t` is no more than the closest distance.
+fn tie_scale() -> f32 {
+    1.0 + 2.0 * crate::geometry::gamma(3)
 }
 
 /// The CWBVH over `count` triangles, `vertices(t)` giving triangle `t`'s corners. Our binned
@@ -338,7 +355,8 @@ fn ploc(count: usize, aabb: impl Fn(usize) -> Aabb, params: &BvhBuildParams) -> 
 }
 
 /// Brute force over every triangle: the reference the BVH is tested against (a test oracle:
-/// behind the `testing` feature).
+/// behind the `testing` feature). The closest hit is the minimum of (t, triangle index) over
+/// every triangle the one-triangle test finds on `(0, t_max)`.
 #[cfg(any(test, feature = "testing"))]
 pub fn closest_brute_force(
     tris: &[Triangle],
@@ -348,10 +366,10 @@ pub fn closest_brute_force(
 ) -> Option<Hit> {
     let ray = PreparedRay::new(origin, dir);
     let mut best: Option<Hit> = None;
-    let mut t_best = t_max;
     for (i, tri) in tris.iter().enumerate() {
-        if let Some(h) = tri.intersect(&ray, t_best) {
-            t_best = h.t;
+        if let Some(h) = tri.intersect(&ray, t_max)
+            && best.is_none_or(|b| h.t < b.t)
+        {
             best = Some(Hit {
                 prim: i as u32,
                 t: h.t,
@@ -425,20 +443,11 @@ mod tests {
             };
             let a = bvh.closest(o, d, t_max);
             let b = closest_brute_force(&tris, o, d, t_max);
-            match (a, b) {
-                (Some(a), Some(b)) => {
-                    hits += 1;
-                    assert_eq!(a.t, b.t, "closest distance differs at scale {scale}");
-                    if a.prim != b.prim {
-                        // Only a tie (two triangles at exactly the same t) may differ.
-                        let ray = PreparedRay::new(o, d);
-                        let other = tris[a.prim as usize].intersect(&ray, f32::INFINITY);
-                        assert_eq!(other.map(|h| h.t), Some(b.t));
-                    }
-                }
-                (None, None) => {}
-                _ => panic!("bvh {a:?} vs brute force {b:?} at scale {scale}, offset {offset}"),
-            }
+            assert_eq!(
+                a, b,
+                "bvh against brute force at scale {scale}, offset {offset}"
+            );
+            hits += a.is_some() as u32;
             assert_eq!(
                 bvh.occluded(o, d, t_max),
                 b.is_some(),
@@ -446,6 +455,147 @@ mod tests {
             );
         }
         assert!(hits > 300, "the test rays must hit something ({hits})");
+    }
+
+    /// Geometry where rays graze: a height field of integer corners (each edge shared by two
+    /// triangles, so a ray through an edge or a vertex hits several at the same distance),
+    /// flat axis-aligned quads (walls and floors, in the plane of the axis-parallel rays),
+    /// triangles whose corners coincide or line up, and a random soup.
+    fn grazing_scene(rng: &mut Lcg) -> Vec<Triangle> {
+        let mut tris = Vec::new();
+        let height = |x: i32, z: i32| ((x * 7 + z * 13) % 5) as f32 * 0.5;
+        for x in -6..6 {
+            for z in -6..6 {
+                let c = |dx: i32, dz: i32| {
+                    vec3a((x + dx) as f32, height(x + dx, z + dz), (z + dz) as f32)
+                };
+                tris.push(Triangle::new(c(0, 0), c(1, 0), c(1, 1)));
+                tris.push(Triangle::new(c(0, 0), c(1, 1), c(0, 1)));
+            }
+        }
+        for k in 0..40 {
+            let (a, b) = ((k % 7) as f32 - 3.0, (k % 5) as f32 - 2.0);
+            let (lo, hi) = (vec3a(a, b, a), vec3a(a + 2.0, b + 1.0, a + 1.0));
+            let corners = match k % 3 {
+                0 => [
+                    vec3a(lo.x, b, lo.z),
+                    vec3a(hi.x, b, lo.z),
+                    vec3a(hi.x, b, hi.z),
+                ],
+                1 => [
+                    vec3a(a, lo.y, lo.z),
+                    vec3a(a, hi.y, lo.z),
+                    vec3a(a, hi.y, hi.z),
+                ],
+                _ => [
+                    vec3a(lo.x, lo.y, a),
+                    vec3a(hi.x, lo.y, a),
+                    vec3a(hi.x, hi.y, a),
+                ],
+            };
+            tris.push(Triangle::new(corners[0], corners[1], corners[2]));
+            tris.push(Triangle::new(corners[0], corners[2], corners[1]));
+        }
+        for _ in 0..30 {
+            let (a, b) = (rng.v() * 8.0 - 4.0, rng.v() * 8.0 - 4.0);
+            tris.push(Triangle::new(a, a, b));
+            tris.push(Triangle::new(a, (a + b) * 0.5, b));
+        }
+        tris.extend(random_soup(rng, 300, 0.8, Vec3A::splat(-4.0)));
+        tris
+    }
+
+    /// A ray that grazes `tris`: from anywhere, or from a corner, towards a corner, a point
+    /// of an edge, a point inside a triangle or anywhere, sometimes along an axis (in the plane
+    /// of the flat quads); unbounded, or ending just before, at or after its target.
+    fn grazing_ray(rng: &mut Lcg, tris: &[Triangle], r: u32) -> (Vec3A, Vec3A, f32) {
+        let pick = |rng: &mut Lcg| &tris[(rng.next() * tris.len() as f32) as usize % tris.len()];
+        let tri = pick(rng);
+        let (c, k) = (r % 5, (rng.next() * 3.0) as usize % 3);
+        let target = match c {
+            0 => tri.p[k],
+            1 => tri.p[k] + (tri.p[(k + 1) % 3] - tri.p[k]) * rng.next(),
+            2 => (tri.p[k] + tri.p[(k + 1) % 3]) * 0.5,
+            3 => (tri.p[0] + tri.p[1] + tri.p[2]) * (1.0 / 3.0),
+            _ => rng.v() * 12.0 - 6.0,
+        };
+        let origin = if r.is_multiple_of(7) {
+            pick(rng).p[k]
+        } else if r % 4 == 1 {
+            // Along an axis through the target.
+            let mut o = target;
+            o[(r / 4 % 3) as usize] += if r % 8 < 4 { 9.0 } else { -9.0 };
+            o
+        } else {
+            rng.v() * 16.0 - 8.0
+        };
+        let dir = (target - origin).normalize_or(Vec3A::Y);
+        let distance = (target - origin).length();
+        let t_max = match r % 6 {
+            0 => distance,
+            1 => distance * 0.999_99,
+            2 => distance * 1.000_01,
+            _ => f32::INFINITY,
+        };
+        (origin, dir, t_max)
+    }
+
+    /// Every kernel on every tree, against the brute force, on rays that graze (edges and
+    /// corners shared by several triangles, rays in a triangle's plane, from a corner, ending
+    /// on a surface): the AVX2 traversal and the portable one, on trees built by each preset,
+    /// find the same closest hit, bit for bit (the minimum of distance and triangle index, so
+    /// that ties resolve alike), and the same answer to the shadow query. 1.2 million rays,
+    /// each against every tree and kernel.
+    #[test]
+    fn every_kernel_finds_the_brute_force_hit_on_grazing_rays() {
+        use rayon::prelude::*;
+        let tris = grazing_scene(&mut Lcg(11));
+        let mut trees = Vec::new();
+        for preset in [BvhPreset::Sah, BvhPreset::Ploc, BvhPreset::Splits] {
+            let fast = Bvh::build(&tris, preset);
+            let mut portable = Bvh::build(&tris, preset);
+            portable.avx2 = false;
+            trees.push((preset, fast));
+            trees.push((preset, portable));
+        }
+        let chunks = 120u64;
+        let (hits, ties) = (0..chunks)
+            .into_par_iter()
+            .map(|chunk| {
+                let mut rng = Lcg(0x6a2e_0000 + chunk);
+                let (mut hits, mut ties) = (0u32, 0u32);
+                for r in 0..10_000u32 {
+                    let (o, d, t_max) = grazing_ray(&mut rng, &tris, r);
+                    let expected = closest_brute_force(&tris, o, d, t_max);
+                    for (preset, bvh) in &trees {
+                        let avx2 = bvh.avx2;
+                        assert_eq!(
+                            bvh.closest(o, d, t_max),
+                            expected,
+                            "{preset:?} avx2 {avx2}: ray {o} {d} {t_max}"
+                        );
+                        assert_eq!(
+                            bvh.occluded(o, d, t_max),
+                            expected.is_some(),
+                            "{preset:?} avx2 {avx2}: ray {o} {d} {t_max}"
+                        );
+                    }
+                    if let Some(hit) = expected {
+                        hits += 1;
+                        let ray = PreparedRay::new(o, d);
+                        let at_same_t = tris
+                            .iter()
+                            .filter(|t| t.intersect(&ray, t_max).is_some_and(|h| h.t == hit.t))
+                            .count();
+                        ties += (at_same_t > 1) as u32;
+                    }
+                }
+                (hits, ties)
+            })
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        // The cases the test is for happened: many hits, and many ties among them.
+        assert!(hits > 800_000, "{hits} hits");
+        assert!(ties > 100_000, "{ties} ties");
     }
 
     /// Enough triangles that the SAH build splits the top on one thread and builds many

@@ -17,8 +17,8 @@
 //! the slab's distance as the operand it drops when NaN), so a ray running along a face, or in
 //! the plane of a flat box, enters it. Both node tests, the AVX2 one and the portable one, compute the
 //! same IEEE operations in the same order on every lane (no fused multiply-add), so the
-//! traversal, and the tie between two triangles hit at the very same distance, does not
-//! depend on the machine.
+//! traversal does not depend on the machine; nor does the hit depend on the traversal (the
+//! closest is the minimum of distance and triangle index: see [`Bvh`](super::Bvh)).
 
 use std::mem::MaybeUninit;
 

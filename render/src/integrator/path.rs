@@ -377,7 +377,28 @@ mod tests {
         let digest = digest(&cornell(), &TILE, variants());
         assert_eq!(
             (tessera_job::ESTIMATOR_VERSION, digest.as_str()),
-            (6, "eb57395948bc066e"),
+            (7, "eb57395948bc066e"),
+            "the estimator's output changed: bump ESTIMATOR_VERSION and pin the new digest"
+        );
+    }
+
+    /// The same pin over a whole image (the default settings, samples 0..4 of every pixel of
+    /// the embedded Cornell box): changes that touch few pixels, like which of two triangles
+    /// a ray through their shared edge hits, show here where a small tile may miss them.
+    #[test]
+    fn the_estimator_version_pins_the_bits_of_a_whole_image() {
+        let scene = cornell();
+        let (width, height) = (scene.width, scene.height);
+        let tile = Tile {
+            x: 0,
+            y: 0,
+            width,
+            height,
+        };
+        let digest = digest(&scene, &tile, [RenderSettings::default()]);
+        assert_eq!(
+            (tessera_job::ESTIMATOR_VERSION, digest.as_str()),
+            (7, "76c19843ff771e4e"),
             "the estimator's output changed: bump ESTIMATOR_VERSION and pin the new digest"
         );
     }
@@ -712,7 +733,7 @@ mod tests {
         let digest = digest(&scene, &tile, settings);
         assert_eq!(
             (tessera_job::ESTIMATOR_VERSION, digest.as_str()),
-            (6, "d1583f938f368fad"),
+            (7, "d1583f938f368fad"),
             "the estimator's output changed: bump ESTIMATOR_VERSION and pin the new digest"
         );
     }
