@@ -225,7 +225,8 @@ impl Sampler {
     }
 
     /// One number in [0, 1).
-    #[inline]
+    #[cfg_attr(not(feature = "profile-split"), inline)]
+    #[cfg_attr(feature = "profile-split", inline(never))]
     pub fn get_1d(&mut self) -> f32 {
         let h = self.next_hash();
         self.value_1d(h)
@@ -233,13 +234,15 @@ impl Sampler {
 
     /// The number [`get_1d`](Self::get_1d) gives at dimension `d` (one left by
     /// [`reserve`](Self::reserve)).
-    #[inline]
+    #[cfg_attr(not(feature = "profile-split"), inline)]
+    #[cfg_attr(feature = "profile-split", inline(never))]
     pub fn get_1d_at(&self, d: u32) -> f32 {
         self.value_1d(self.hash_at(d))
     }
 
     /// The numbers [`get_2d`](Self::get_2d) gives at dimension `d`.
-    #[inline]
+    #[cfg_attr(not(feature = "profile-split"), inline)]
+    #[cfg_attr(feature = "profile-split", inline(never))]
     pub fn get_2d_at(&self, d: u32) -> (f32, f32) {
         self.value_2d(self.hash_at(d))
     }
@@ -256,7 +259,8 @@ impl Sampler {
     }
 
     /// Two numbers in [0, 1).
-    #[inline]
+    #[cfg_attr(not(feature = "profile-split"), inline)]
+    #[cfg_attr(feature = "profile-split", inline(never))]
     pub fn get_2d(&mut self) -> (f32, f32) {
         let h = self.next_hash();
         self.value_2d(h)

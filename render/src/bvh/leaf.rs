@@ -108,7 +108,8 @@ impl TriangleBlock {
     /// The watertight test of the block's first `count` triangles over `(0, t_max)`: which
     /// are hit. Where an edge function of a lane is exactly zero, that lane's edges are
     /// recomputed in double precision, as the one-triangle test does.
-    #[inline(always)]
+    #[cfg_attr(not(feature = "profile-split"), inline(always))]
+    #[cfg_attr(feature = "profile-split", inline(never))]
     pub fn intersect(&self, ray: &PreparedRay, t_max: f32, count: usize) -> BlockHits {
         let valid = (1u32 << count) - 1;
         let [ox, oy, oz] = ray.origin_permuted;

@@ -33,7 +33,8 @@ pub fn power_heuristic(a: f32, b: f32) -> f32 {
 /// when the point on the emitter faces away, the BSDF sends nothing toward it, or `visibility`
 /// finds the segment to it blocked.
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[cfg_attr(not(feature = "profile-split"), inline)]
+#[cfg_attr(feature = "profile-split", inline(never))]
 pub fn estimate_direct(
     visibility: &impl Visibility,
     scene: &Scene,

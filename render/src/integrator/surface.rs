@@ -35,7 +35,8 @@ pub struct SurfacePoint {
 }
 
 impl SurfacePoint {
-    #[inline]
+    #[cfg_attr(not(feature = "profile-split"), inline)]
+    #[cfg_attr(feature = "profile-split", inline(never))]
     pub fn at(scene: &Scene, prim: u32, b: [f32; 3], wo: Vec3A) -> SurfacePoint {
         let (p, p_error) = scene.triangle(prim).point_with_error(b, 7);
         let ng = scene.normals[prim as usize];

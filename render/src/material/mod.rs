@@ -97,7 +97,8 @@ impl Bsdf<'_> {
 
     /// A direction `wi` for local `wo` from `uc` in [0, 1) (which lobe) and `u` in [0, 1)²
     /// (where in it), or `None` if the sample is lost (its weight would be zero).
-    #[inline]
+    #[cfg_attr(not(feature = "profile-split"), inline)]
+    #[cfg_attr(feature = "profile-split", inline(never))]
     pub fn sample(&self, wo: Vec3A, uc: f32, u: (f32, f32)) -> Option<BsdfSample> {
         match self {
             Bsdf::Diffuse(d) => d.sample(wo, uc, u),
