@@ -15,17 +15,18 @@ other.
 import argparse
 import os
 import statistics
-import subprocess
 import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from ray_bench import SETS, tessera_side  # noqa: E402
 
 
 def run(binary, scene_dir, name, threads):
-    query = "occluded" if name == "shadow" else "closest"
-    out = subprocess.run([binary, os.path.join(scene_dir, "scene.toml"), os.path.join(scene_dir, f"rays-{name}.f32"),
-                          query, threads, "3"], capture_output=True, text=True)
-    if out.returncode != 0:
-        sys.exit(f"{binary}: {out.stderr.strip()}")
-    return float(out.stdout.split()[6])
+    """Mrays/s of `binary` on the ray set `name`, the best of 3 passes."""
+    query = dict(SETS)[name]
+    t = tessera_side(binary, scene_dir, os.path.join(scene_dir, f"rays-{name}.f32"), query, threads, 3)
+    return t["rays"] / t["seconds"] / 1e6
 
 
 def main():

@@ -186,11 +186,14 @@ impl Bvh {
         let stack = node8::stack_for(self.depth, &mut fixed, &mut heap);
         node8::closest::<AVX2>(&self.nodes, stack, t_max, &box_ray, |b, count, t_best| {
             let block = &self.blocks[b];
-            // Lanes beyond `t_best` lose to the best hit whatever the test says of them; the
-            // range is enlarged so that no lane at `t_best` or nearer is dropped by the
-            // rounding of its scaled range check, and on those lanes the test with this
-            // range is the test with `t_max` (the checks are monotonic in the range).
-            let hits = block.intersect(&ray, (t_best * tie_scale()).min(t_max), count);
+            // Lanes beyond `t_best` lose to the best hit whatever the test says of them. The
+            // range is enlarged by `1 + 2γ₃`, as a box's exit is: a lane's `t` is its scaled
+            // distance times the rounded inverse of its determinant, and its range check
+            // compares that scaled distance with the rounded `range · det`, so no lane at
+            // `t_best` or nearer is dropped; on those lanes the test with this range is the
+            // test with `t_max` (the checks are monotonic in the range).
+            let t_range = (t_best * node8::exit_scale()).min(t_max);
+            let hits = block.intersect(&ray, t_range, count);
             let mut found = false;
             for k in hits.lanes() {
                 let (t, barycentrics) = hits.hit(k);
@@ -277,14 +280,6 @@ impl Bvh {
                 .any(|k| accept(self.order[block.first() as usize + k], hits.hit(k).1))
         })
     }
-}
-
-/// `1 + 2γ₃`: the enlargement of the closest distance so far with which a leaf is tested. A
-/// lane's `t` is its scaled distance times the rounded inverse of its determinant, and its
-/// range check compares that scaled distance with the rounded `range · det`: enlarged by
-/// this factor, a range never drops a lane whose `t` is no more than the closest distance.
-fn tie_scale() -> f32 {
-    1.0 + 2.0 * crate::geometry::gamma(3)
 }
 
 /// The CWBVH over `count` triangles, `vertices(t)` giving triangle `t`'s corners. Our binned

@@ -218,8 +218,9 @@ pub struct BoxRay {
     far: [usize; 3],
 }
 
-/// `1 + 2γ₃`: the exit distance's enlargement (pbrt-v4).
-fn exit_scale() -> f32 {
+/// `1 + 2γ₃`: the exit distance's enlargement (pbrt-v4). The closest-hit query enlarges the
+/// range it tests a leaf with by the same factor (`Bvh::closest_with`).
+pub(super) fn exit_scale() -> f32 {
     1.0 + 2.0 * gamma(3)
 }
 

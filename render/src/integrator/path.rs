@@ -388,12 +388,11 @@ mod tests {
     #[test]
     fn the_estimator_version_pins_the_bits_of_a_whole_image() {
         let scene = cornell();
-        let (width, height) = (scene.width, scene.height);
         let tile = Tile {
             x: 0,
             y: 0,
-            width,
-            height,
+            width: scene.width,
+            height: scene.height,
         };
         let digest = digest(&scene, &tile, [RenderSettings::default()]);
         assert_eq!(
