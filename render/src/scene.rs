@@ -283,9 +283,12 @@ impl Scene {
         ((h >> 40) as f32 / (1u64 << 24) as f32) < opacity
     }
 
+    // The three ray queries below are always inlined: each is a branch around calls of the
+    // BVH, and as a call of its own it cost the path loop a few percent.
+
     /// [`closest`](Self::closest) for a camera ray: with `hide_emitters`, emissive surfaces are
     /// passed through (Mitsuba's `hide_emitters`: the camera sees what lies behind them).
-    #[inline]
+    #[inline(always)]
     pub fn closest_seen_by_camera(&self, origin: Vec3A, dir: Vec3A) -> Option<Hit> {
         if !self.hide_emitters {
             return self.closest(origin, dir, f32::INFINITY);
@@ -299,7 +302,7 @@ impl Scene {
 
     /// The closest surface along the ray with `0 < t < t_max` (unit `dir`), cut-outs passed
     /// through where transparent.
-    #[inline]
+    #[inline(always)]
     pub fn closest(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> Option<Hit> {
         if self.has_cutouts {
             self.bvh.closest_where(origin, dir, t_max, |prim, b| {
@@ -312,7 +315,7 @@ impl Scene {
 
     /// Whether a surface lies on the segment `0 < t < t_max` (unit `dir`), cut-outs passed
     /// through where transparent.
-    #[inline]
+    #[inline(always)]
     pub fn occluded(&self, origin: Vec3A, dir: Vec3A, t_max: f32) -> bool {
         if self.has_cutouts {
             self.bvh.occluded_where(origin, dir, t_max, |prim, b| {

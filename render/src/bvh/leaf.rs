@@ -139,12 +139,18 @@ impl TriangleBlock {
         }
         let negative = e0.cmplt(zero) | e1.cmplt(zero) | e2.cmplt(zero);
         let positive = e0.cmpgt(zero) | e1.cmpgt(zero) | e2.cmpgt(zero);
+        // Edge functions of both signs: the ray passes beside the triangle. Most tests end
+        // here, before the distance is computed.
+        let beside = negative & positive;
+        if !beside.bitmask() & valid == 0 {
+            return BlockHits::NONE;
+        }
         let det = e0 + e1 + e2;
         let t_scaled = e0 * z0 + e1 * z1 + e2 * z2;
         let range = Vec4::splat(t_max) * det;
         let out_below = det.cmplt(zero) & (t_scaled.cmpge(zero) | t_scaled.cmplt(range));
         let out_above = det.cmpgt(zero) & (t_scaled.cmple(zero) | t_scaled.cmpgt(range));
-        let rejected = (negative & positive) | det.cmpeq(zero) | out_below | out_above;
+        let rejected = beside | det.cmpeq(zero) | out_below | out_above;
         if !rejected.bitmask() & valid == 0 {
             return BlockHits::NONE;
         }

@@ -57,8 +57,10 @@ impl TriangleSampler {
     }
 }
 
+// Always inlined into the path loop (the tree's descent stays out of line): a call here cost
+// the Cornell box a few percent.
 impl LightSampler for TriangleSampler {
-    #[inline]
+    #[inline(always)]
     fn sample(&self, emitters: &[Emitter], p: Vec3A, n: Vec3A, u: f32) -> Option<LightChoice> {
         match self {
             TriangleSampler::Uniform(s) => s.sample(emitters, p, n, u),
@@ -68,6 +70,7 @@ impl LightSampler for TriangleSampler {
         }
     }
 
+    #[inline(always)]
     fn pmf(&self, emitters: &[Emitter], p: Vec3A, n: Vec3A, s: usize) -> f32 {
         match self {
             TriangleSampler::Uniform(l) => l.pmf(emitters, p, n, s),

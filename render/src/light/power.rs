@@ -42,7 +42,7 @@ impl PowerLightSampler {
 }
 
 impl LightSampler for PowerLightSampler {
-    #[inline]
+    #[inline(always)]
     fn sample(&self, emitters: &[Emitter], _p: Vec3A, _n: Vec3A, u: f32) -> Option<LightChoice> {
         let count = emitters.len();
         if count == 0 {
@@ -65,11 +65,18 @@ impl LightSampler for PowerLightSampler {
 impl PowerLightSampler {
     /// The first index whose cumulative flux exceeds `target` (in `[0, total]`): the whole
     /// table's `partition_point`, searched only between the guide's entries around `target`.
-    #[inline]
+    #[inline(always)]
     fn first_above(&self, target: f64, total: f64) -> usize {
         if self.guide.is_empty() {
             return self.cdf.partition_point(|&c| c <= target);
         }
+        self.first_above_guided(target, total)
+    }
+
+    /// [`first_above`](Self::first_above) through the guide table (kept out of line: a
+    /// scene of few emitters, searched whole, carries none of it).
+    #[inline(never)]
+    fn first_above_guided(&self, target: f64, total: f64) -> usize {
         let buckets = self.guide.len() - 1;
         let b = ((target / total * buckets as f64) as usize).min(buckets - 1);
         // Every entry before `guide[b]` is at most b/B · total ≤ target; every entry from

@@ -276,7 +276,9 @@ impl LightTree {
 }
 
 impl LightSampler for LightTree {
-    #[inline]
+    // Out of line: the descent is long, and the path loop inlines the other samplers' choice
+    // through `TriangleSampler`'s dispatch.
+    #[inline(never)]
     fn sample(&self, emitters: &[Emitter], p: Vec3A, n: Vec3A, u: f32) -> Option<LightChoice> {
         if emitters.is_empty() {
             return None;

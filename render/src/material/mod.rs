@@ -77,9 +77,14 @@ pub enum Bsdf<'a> {
     ThinDielectric(ThinDielectric),
 }
 
+// The dispatch (`f`, `sample`, `pdf`) is always inlined into the path loop, and the heavier
+// models (the rough ones, plastic) keep theirs out of line: the loop of a scene of simple
+// materials stays small enough to be compiled as one function, with nothing of the models it
+// does not use. (As models were added, the dispatch had stopped being inlined: the Cornell
+// box's Sobol samples/s was 10 % lower.)
 impl Bsdf<'_> {
     /// `f_r(wo, wi)` for local directions (`wo.z ≥ 0`), Dirac lobes excepted.
-    #[inline]
+    #[inline(always)]
     pub fn f(&self, wo: Vec3A, wi: Vec3A) -> BsdfValue {
         match self {
             Bsdf::Diffuse(d) => d.f(wo, wi),
@@ -97,7 +102,7 @@ impl Bsdf<'_> {
 
     /// A direction `wi` for local `wo` from `uc` in [0, 1) (which lobe) and `u` in [0, 1)²
     /// (where in it), or `None` if the sample is lost (its weight would be zero).
-    #[cfg_attr(not(feature = "profile-split"), inline)]
+    #[cfg_attr(not(feature = "profile-split"), inline(always))]
     #[cfg_attr(feature = "profile-split", inline(never))]
     pub fn sample(&self, wo: Vec3A, uc: f32, u: (f32, f32)) -> Option<BsdfSample> {
         match self {
@@ -116,7 +121,7 @@ impl Bsdf<'_> {
 
     /// The density per steradian with which [`sample`](Self::sample) returns `wi` for `wo`
     /// through its non-Dirac lobes.
-    #[inline]
+    #[inline(always)]
     pub fn pdf(&self, wo: Vec3A, wi: Vec3A) -> f32 {
         match self {
             Bsdf::Diffuse(d) => d.pdf(wo, wi),

@@ -66,7 +66,7 @@ impl Plastic {
     }
 
     /// The diffuse part (the specular one is Dirac).
-    #[inline]
+    #[inline(never)]
     pub fn f(&self, wo: Vec3A, wi: Vec3A) -> BsdfValue {
         if wo.z <= 0.0 || wi.z <= 0.0 {
             return BsdfValue::ZERO;
@@ -79,7 +79,7 @@ impl Plastic {
         }
     }
 
-    #[inline]
+    #[inline(never)]
     pub fn pdf(&self, wo: Vec3A, wi: Vec3A) -> f32 {
         if wo.z <= 0.0 || wi.z <= 0.0 {
             return 0.0;
@@ -89,7 +89,7 @@ impl Plastic {
         p_diffuse * wi.z * std::f32::consts::FRAC_1_PI
     }
 
-    #[inline]
+    #[inline(never)]
     pub fn sample(&self, wo: Vec3A, uc: f32, u: (f32, f32)) -> Option<BsdfSample> {
         if wo.z <= 0.0 {
             return None;

@@ -31,7 +31,7 @@ pub(super) fn half_vector(wo: Vec3A, wi: Vec3A) -> Option<Vec3A> {
 }
 
 impl RoughConductor {
-    #[inline]
+    #[inline(never)]
     pub fn f(&self, wo: Vec3A, wi: Vec3A) -> BsdfValue {
         if wo.z <= 0.0 || wi.z <= 0.0 {
             return BsdfValue::ZERO;
@@ -52,7 +52,7 @@ impl RoughConductor {
 
     /// `D(wm) G1(wo, wm) / (4 cosθo)`: the visible normals' density times the Jacobian of
     /// the reflection, `1 / (4 wi·wm)` (`wi·wm = wo·wm`).
-    #[inline]
+    #[inline(never)]
     pub fn pdf(&self, wo: Vec3A, wi: Vec3A) -> f32 {
         if wo.z <= 0.0 || wi.z <= 0.0 {
             return 0.0;
@@ -66,7 +66,7 @@ impl RoughConductor {
         self.distribution.d(wm) * self.distribution.g1(wo, wm) / (4.0 * wo.z)
     }
 
-    #[inline]
+    #[inline(never)]
     pub fn sample(&self, wo: Vec3A, _uc: f32, u: (f32, f32)) -> Option<BsdfSample> {
         if wo.z <= 0.0 {
             return None;

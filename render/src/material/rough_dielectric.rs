@@ -46,7 +46,7 @@ impl RoughDielectric {
         Some((if wm.z < 0.0 { -wm } else { wm }, reflect))
     }
 
-    #[inline]
+    #[inline(never)]
     pub fn f(&self, wo: Vec3A, wi: Vec3A) -> BsdfValue {
         if wo.z <= 0.0 || wi.z == 0.0 {
             return BsdfValue::ZERO;
@@ -72,7 +72,7 @@ impl RoughDielectric {
         }
     }
 
-    #[inline]
+    #[inline(never)]
     pub fn pdf(&self, wo: Vec3A, wi: Vec3A) -> f32 {
         if wo.z <= 0.0 || wi.z == 0.0 {
             return 0.0;
@@ -95,7 +95,7 @@ impl RoughDielectric {
         p * dwm_dwi.abs()
     }
 
-    #[inline]
+    #[inline(never)]
     pub fn sample(&self, wo: Vec3A, uc: f32, u: (f32, f32)) -> Option<BsdfSample> {
         if wo.z <= 0.0 {
             return None;

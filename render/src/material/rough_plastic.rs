@@ -123,7 +123,7 @@ impl<'a> RoughPlastic<'a> {
         }
     }
 
-    #[inline]
+    #[inline(never)]
     pub fn f(&self, wo: Vec3A, wi: Vec3A) -> BsdfValue {
         if wo.z <= 0.0 || wi.z <= 0.0 {
             return BsdfValue::ZERO;
@@ -146,7 +146,7 @@ impl<'a> RoughPlastic<'a> {
     }
 
     /// The mixture's density: `P_s D(wm) G1(wo, wm) / (4 cosθo) + (1 − P_s) cosθi / π`.
-    #[inline]
+    #[inline(never)]
     pub fn pdf(&self, wo: Vec3A, wi: Vec3A) -> f32 {
         if wo.z <= 0.0 || wi.z <= 0.0 {
             return 0.0;
@@ -165,7 +165,7 @@ impl<'a> RoughPlastic<'a> {
         specular_probability(1.0 - to, self.specular_sampling_weight)
     }
 
-    #[inline]
+    #[inline(never)]
     pub fn sample(&self, wo: Vec3A, uc: f32, u: (f32, f32)) -> Option<BsdfSample> {
         if wo.z <= 0.0 {
             return None;
