@@ -13,7 +13,7 @@ use crate::integrator;
 #[cfg(any(test, feature = "testing"))]
 use crate::integrator::Visibility;
 use crate::light::LightSamplers;
-use crate::sampler::Sampler;
+use crate::sampler::{PixelStreams, Sampler};
 use crate::scene::Scene;
 
 /// An estimator of the radiance along a camera ray: [`integrator::radiance`], or the
@@ -115,8 +115,9 @@ fn sums_of_tile(
             let (x, y) = (tile.x + tx, tile.y + ty);
             let pixel = y as u64 * scene.width as u64 + x as u64;
             let sum = &mut sums[(ty * tile.width + tx) as usize];
+            let streams = PixelStreams::new(settings.sampler, settings.seed, pixel);
             for index in samples.clone() {
-                let mut sampler = Sampler::new(settings.sampler, settings.seed, pixel, index);
+                let mut sampler = streams.sampler(index);
                 // A position drawn from the pixel filter (the box: uniform in the pixel).
                 let (u, v) = sampler.get_2d();
                 let dir = camera.direction(

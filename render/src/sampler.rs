@@ -148,10 +148,60 @@ fn scrambled_dims_01(j: u32, seed_x: u32, seed_y: u32) -> (u32, u32) {
     ((both >> 32) as u32, both as u32)
 }
 
+/// Dimensions whose hashes [`PixelStreams`] computes once for all of a pixel's samples: the
+/// camera's and five vertices' (a path uses five a vertex).
+const SHARED_DIMENSIONS: usize = 26;
+
+/// What the streams of one pixel's samples share: for `sobol`, the hashes of the first
+/// dimensions (a dimension's scrambles do not depend on the sample index), computed once for
+/// the pixel instead of once a sample. The numbers are those of [`Sampler::new`], bit for bit.
+#[derive(Clone, Debug)]
+pub struct PixelStreams {
+    kind: SamplerKind,
+    seed: u64,
+    pixel: u64,
+    /// `hash_at(d)` of dimension `d`, for `d` below `shared` (`sobol`: all of them;
+    /// `independent`: none, its hashes depend on the sample index).
+    hashes: [u64; SHARED_DIMENSIONS],
+    shared: usize,
+}
+
+impl PixelStreams {
+    pub fn new(kind: SamplerKind, seed: u64, pixel: u64) -> PixelStreams {
+        let first = Sampler::new(kind, seed, pixel, 0);
+        let shared = match kind {
+            SamplerKind::Independent => 0,
+            SamplerKind::Sobol => SHARED_DIMENSIONS,
+        };
+        PixelStreams {
+            kind,
+            seed,
+            pixel,
+            hashes: std::array::from_fn(|d| {
+                if d < shared {
+                    first.hash_at(d as u32)
+                } else {
+                    0
+                }
+            }),
+            shared,
+        }
+    }
+
+    /// The stream of sample `index` of the pixel.
+    #[inline]
+    pub fn sampler(&self, index: u32) -> Sampler<'_> {
+        Sampler {
+            shared: &self.hashes[..self.shared],
+            ..Sampler::new(self.kind, self.seed, self.pixel, index)
+        }
+    }
+}
+
 /// The stream of one sample of one pixel. Dimensions are consumed in call order; the
 /// integrator draws them in a fixed order whatever a path hits.
 #[derive(Clone, Debug)]
-pub struct Sampler {
+pub struct Sampler<'a> {
     kind: SamplerKind,
     /// Hash of (seed, pixel) for `sobol`, of (seed, pixel, index) for `independent`: every
     /// dimension's numbers derive from it.
@@ -159,9 +209,11 @@ pub struct Sampler {
     /// `index.reverse_bits()` (what `sobol` scrambles), computed once for all dimensions.
     index_reversed: u32,
     dimension: u32,
+    /// The hashes of the first dimensions, where a [`PixelStreams`] has them.
+    shared: &'a [u64],
 }
 
-impl Sampler {
+impl Sampler<'static> {
     pub fn new(kind: SamplerKind, seed: u64, pixel: u64, index: u32) -> Self {
         let mut base = mix64(mix64(seed ^ 0x9e37_79b9_7f4a_7c15) ^ pixel);
         if kind == SamplerKind::Independent {
@@ -172,9 +224,12 @@ impl Sampler {
             base,
             index_reversed: index.reverse_bits(),
             dimension: 0,
+            shared: &[],
         }
     }
+}
 
+impl Sampler<'_> {
     /// The next dimension a `get_*` call will use.
     #[inline]
     pub fn dimension(&self) -> u32 {
@@ -202,6 +257,9 @@ impl Sampler {
     /// (they are the dimension's scrambles); for `independent` they do.
     #[inline]
     fn hash_at(&self, d: u32) -> u64 {
+        if let Some(&h) = self.shared.get(d as usize) {
+            return h;
+        }
         let d = d as u64;
         match self.kind {
             SamplerKind::Independent => mix64(self.base ^ d),
@@ -313,6 +371,34 @@ mod tests {
                 b.get_2d_at(first + 3),
             );
             assert_eq!(seq, lazy, "{kind:?}");
+        }
+    }
+
+    /// A pixel's shared streams give each sample the numbers of its own stream, bit for bit,
+    /// in the shared dimensions and past them, 1D and 2D, for both samplers.
+    #[test]
+    fn pixel_streams_give_each_samples_own_numbers() {
+        for kind in [SamplerKind::Sobol, SamplerKind::Independent] {
+            let streams = PixelStreams::new(kind, 42, 9_001);
+            for index in [0u32, 1, 7, 64, 1000, u32::MAX] {
+                let (mut shared, mut own) =
+                    (streams.sampler(index), Sampler::new(kind, 42, 9_001, index));
+                for d in 0..2 * SHARED_DIMENSIONS as u32 {
+                    if d % 3 == 0 {
+                        assert_eq!(
+                            shared.get_1d().to_bits(),
+                            own.get_1d().to_bits(),
+                            "{kind:?} {index} {d}"
+                        );
+                    } else {
+                        let (a, b) = (shared.get_2d(), own.get_2d());
+                        assert_eq!(
+                            (a.0.to_bits(), a.1.to_bits()),
+                            (b.0.to_bits(), b.1.to_bits())
+                        );
+                    }
+                }
+            }
         }
     }
 
