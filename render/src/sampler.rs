@@ -158,44 +158,39 @@ const SHARED_DIMENSIONS: usize = 26;
 #[derive(Clone, Debug)]
 pub struct PixelStreams {
     kind: SamplerKind,
-    seed: u64,
-    pixel: u64,
-    /// `hash_at(d)` of dimension `d`, for `d` below `shared` (`sobol`: all of them;
-    /// `independent`: none, its hashes depend on the sample index).
+    /// The hash of (seed, pixel) every stream of the pixel starts from.
+    base: u64,
+    /// `hash_at(d)` of each shared dimension `d` (`sobol` only: `independent`'s hashes depend
+    /// on the sample index, and it shares none).
     hashes: [u64; SHARED_DIMENSIONS],
-    shared: usize,
 }
 
 impl PixelStreams {
     pub fn new(kind: SamplerKind, seed: u64, pixel: u64) -> PixelStreams {
-        let first = Sampler::new(kind, seed, pixel, 0);
-        let shared = match kind {
-            SamplerKind::Independent => 0,
-            SamplerKind::Sobol => SHARED_DIMENSIONS,
-        };
-        PixelStreams {
-            kind,
-            seed,
-            pixel,
-            hashes: std::array::from_fn(|d| {
-                if d < shared {
-                    first.hash_at(d as u32)
-                } else {
-                    0
-                }
-            }),
-            shared,
+        let base = pixel_base(seed, pixel);
+        let mut hashes = [0; SHARED_DIMENSIONS];
+        if kind == SamplerKind::Sobol {
+            let first = Sampler::of_pixel(kind, base, 0, &[]);
+            hashes = std::array::from_fn(|d| first.hash_at(d as u32));
         }
+        PixelStreams { kind, base, hashes }
     }
 
     /// The stream of sample `index` of the pixel.
     #[inline]
     pub fn sampler(&self, index: u32) -> Sampler<'_> {
-        Sampler {
-            shared: &self.hashes[..self.shared],
-            ..Sampler::new(self.kind, self.seed, self.pixel, index)
-        }
+        let shared: &[u64] = match self.kind {
+            SamplerKind::Sobol => &self.hashes,
+            SamplerKind::Independent => &[],
+        };
+        Sampler::of_pixel(self.kind, self.base, index, shared)
     }
+}
+
+/// The hash of (seed, pixel) that all of a pixel's streams derive from.
+#[inline]
+fn pixel_base(seed: u64, pixel: u64) -> u64 {
+    mix64(mix64(seed ^ 0x9e37_79b9_7f4a_7c15) ^ pixel)
 }
 
 /// The stream of one sample of one pixel. Dimensions are consumed in call order; the
@@ -215,16 +210,27 @@ pub struct Sampler<'a> {
 
 impl Sampler<'static> {
     pub fn new(kind: SamplerKind, seed: u64, pixel: u64, index: u32) -> Self {
-        let mut base = mix64(mix64(seed ^ 0x9e37_79b9_7f4a_7c15) ^ pixel);
-        if kind == SamplerKind::Independent {
-            base = mix64(base ^ (index as u64).wrapping_mul(0xd1b5_4a32_d192_ed03));
-        }
+        Sampler::of_pixel(kind, pixel_base(seed, pixel), index, &[])
+    }
+}
+
+impl<'a> Sampler<'a> {
+    /// The stream of sample `index` of the pixel whose [`pixel_base`] is `pixel_base`, reading
+    /// the hashes of its first dimensions from `shared`.
+    #[inline]
+    fn of_pixel(kind: SamplerKind, pixel_base: u64, index: u32, shared: &'a [u64]) -> Self {
+        let base = match kind {
+            SamplerKind::Independent => {
+                mix64(pixel_base ^ (index as u64).wrapping_mul(0xd1b5_4a32_d192_ed03))
+            }
+            SamplerKind::Sobol => pixel_base,
+        };
         Sampler {
             kind,
             base,
             index_reversed: index.reverse_bits(),
             dimension: 0,
-            shared: &[],
+            shared,
         }
     }
 }
