@@ -152,7 +152,27 @@ fn scrambled_dims_01(j: u32, seed_x: u32, seed_y: u32) -> (u32, u32) {
 /// camera's and five vertices' (a path uses five a vertex).
 const SHARED_DIMENSIONS: usize = 26;
 
-/// What the streams of one pixel's samples share: for `sobol`, the hashes of the first
+/// The scrambles of the first dimensions, which all of a pixel's `sobol` samples share: each
+/// dimension's hash ([`Sampler::hash_at`]) and, for the lanes of a [`Block`], its index
+/// shuffle's, first coordinate's and second coordinate's seeds. Each seed array runs 8 past the
+/// last dimension, so that a vector of 8 can be read from any dimension.
+#[derive(Clone, Debug)]
+struct SharedSeeds {
+    hashes: [u64; SHARED_DIMENSIONS],
+    shuffle: [u32; SHARED_DIMENSIONS + 8],
+    x: [u32; SHARED_DIMENSIONS + 8],
+    y: [u32; SHARED_DIMENSIONS + 8],
+}
+
+/// The first coordinate's, the index shuffle's and the second coordinate's seeds in a
+/// dimension's 64 hashed bits.
+#[inline]
+fn seeds_of(h: u64) -> (u32, u32, u32) {
+    let seed_y = (h.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 32) as u32;
+    (h as u32, (h >> 32) as u32, seed_y)
+}
+
+/// What the streams of one pixel's samples share: for `sobol`, the seeds of the first
 /// dimensions (a dimension's scrambles do not depend on the sample index), computed once for
 /// the pixel instead of once a sample. The numbers are those of [`Sampler::new`], bit for bit.
 #[derive(Clone, Debug)]
@@ -160,30 +180,55 @@ pub struct PixelStreams {
     kind: SamplerKind,
     /// The hash of (seed, pixel) every stream of the pixel starts from.
     base: u64,
-    /// `hash_at(d)` of each shared dimension `d` (`sobol` only: `independent`'s hashes depend
-    /// on the sample index, and it shares none).
-    hashes: [u64; SHARED_DIMENSIONS],
+    /// `sobol` only: `independent`'s hashes depend on the sample index, and it shares none.
+    seeds: Option<SharedSeeds>,
+    /// Whether [`Sampler::get_block_at`] may use AVX2.
+    avx2: bool,
 }
 
 impl PixelStreams {
     pub fn new(kind: SamplerKind, seed: u64, pixel: u64) -> PixelStreams {
         let base = pixel_base(seed, pixel);
-        let mut hashes = [0; SHARED_DIMENSIONS];
-        if kind == SamplerKind::Sobol {
-            let first = Sampler::of_pixel(kind, base, 0, &[]);
-            hashes = std::array::from_fn(|d| first.hash_at(d as u32));
+        let seeds = (kind == SamplerKind::Sobol).then(|| {
+            let first = Sampler::of_pixel(kind, base, 0, None);
+            let mut seeds = SharedSeeds {
+                hashes: [0; SHARED_DIMENSIONS],
+                shuffle: [0; SHARED_DIMENSIONS + 8],
+                x: [0; SHARED_DIMENSIONS + 8],
+                y: [0; SHARED_DIMENSIONS + 8],
+            };
+            for d in 0..SHARED_DIMENSIONS {
+                seeds.hashes[d] = first.hash_at(d as u32);
+                (seeds.x[d], seeds.shuffle[d], seeds.y[d]) = seeds_of(seeds.hashes[d]);
+            }
+            seeds
+        });
+        PixelStreams {
+            kind,
+            base,
+            seeds,
+            avx2: has_avx2(),
         }
-        PixelStreams { kind, base, hashes }
     }
 
     /// The stream of sample `index` of the pixel.
     #[inline]
     pub fn sampler(&self, index: u32) -> Sampler<'_> {
-        let shared: &[u64] = match self.kind {
-            SamplerKind::Sobol => &self.hashes,
-            SamplerKind::Independent => &[],
-        };
-        Sampler::of_pixel(self.kind, self.base, index, shared)
+        let mut s = Sampler::of_pixel(self.kind, self.base, index, self.seeds.as_ref());
+        s.avx2 = self.avx2;
+        s
+    }
+}
+
+/// Whether this CPU runs the AVX2 block of numbers.
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -206,19 +251,30 @@ pub struct Sampler<'a> {
     dimension: u32,
     /// The hashes of the first dimensions, where a [`PixelStreams`] has them.
     shared: &'a [u64],
+    /// The same dimensions' seeds, for blocks.
+    seeds: Option<&'a SharedSeeds>,
+    /// Whether [`get_block_at`](Self::get_block_at) may use AVX2.
+    avx2: bool,
 }
 
 impl Sampler<'static> {
     pub fn new(kind: SamplerKind, seed: u64, pixel: u64, index: u32) -> Self {
-        Sampler::of_pixel(kind, pixel_base(seed, pixel), index, &[])
+        let mut s = Sampler::of_pixel(kind, pixel_base(seed, pixel), index, None);
+        s.avx2 = has_avx2();
+        s
     }
 }
 
 impl<'a> Sampler<'a> {
     /// The stream of sample `index` of the pixel whose [`pixel_base`] is `pixel_base`, reading
-    /// the hashes of its first dimensions from `shared`.
+    /// the seeds of its first dimensions from `shared`.
     #[inline]
-    fn of_pixel(kind: SamplerKind, pixel_base: u64, index: u32, shared: &'a [u64]) -> Self {
+    fn of_pixel(
+        kind: SamplerKind,
+        pixel_base: u64,
+        index: u32,
+        shared: Option<&'a SharedSeeds>,
+    ) -> Self {
         let base = match kind {
             SamplerKind::Independent => {
                 mix64(pixel_base ^ (index as u64).wrapping_mul(0xd1b5_4a32_d192_ed03))
@@ -230,7 +286,9 @@ impl<'a> Sampler<'a> {
             base,
             index_reversed: index.reverse_bits(),
             dimension: 0,
-            shared,
+            shared: shared.map_or(&[], |s| &s.hashes),
+            seeds: shared,
+            avx2: false,
         }
     }
 }
@@ -335,12 +393,222 @@ impl Sampler<'_> {
         match self.kind {
             SamplerKind::Independent => (to_unit(h as u32), to_unit((h >> 32) as u32)),
             SamplerKind::Sobol => {
-                let j = self.shuffled_index_reversed((h >> 32) as u32);
-                let seed_y = (h.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 32) as u32;
-                let (x, y) = scrambled_dims_01(j, h as u32, seed_y);
+                let (seed_x, seed_shuffle, seed_y) = seeds_of(h);
+                let j = self.shuffled_index_reversed(seed_shuffle);
+                let (x, y) = scrambled_dims_01(j, seed_x, seed_y);
                 (to_unit(x), to_unit(y))
             }
         }
+    }
+
+    /// Whether [`get_block_at`](Self::get_block_at) computes a block's numbers in fewer
+    /// operations than the five single requests (`sobol` where the CPU has AVX2); else it makes
+    /// those requests, and a caller that may not need them all is better off making its own.
+    #[inline]
+    pub fn blocks_pay(&self) -> bool {
+        cfg!(target_arch = "x86_64") && self.kind == SamplerKind::Sobol && self.avx2
+    }
+
+    /// The numbers of the five dimensions from `first` read as 1D, 2D, 1D, 2D, 1D — what
+    /// `get_1d_at(first)`, `get_2d_at(first + 1)`, `get_1d_at(first + 2)`,
+    /// `get_2d_at(first + 3)` and `get_1d_at(first + 4)` give, bit for bit — computed together:
+    /// for `sobol` the five index shuffles run in the lanes of one AVX2 vector and the seven
+    /// coordinates' scrambles in those of another, where the CPU has AVX2.
+    #[cfg_attr(not(feature = "profile-split"), inline)]
+    #[cfg_attr(feature = "profile-split", inline(never))]
+    pub fn get_block_at(&self, first: u32) -> Block {
+        #[cfg(target_arch = "x86_64")]
+        if self.blocks_pay() {
+            let (shuffle, coordinate) = self.block_seeds(first);
+            // SAFETY: `avx2` is set only where the CPU has AVX2.
+            let u = unsafe { block_avx2::scrambled(self.index_reversed, &shuffle, &coordinate) };
+            return Block {
+                d0: u[0],
+                d1: (u[1], u[5]),
+                d2: u[2],
+                d3: (u[3], u[6]),
+                d4: u[4],
+            };
+        }
+        Block {
+            d0: self.get_1d_at(first),
+            d1: self.get_2d_at(first + 1),
+            d2: self.get_1d_at(first + 2),
+            d3: self.get_2d_at(first + 3),
+            d4: self.get_1d_at(first + 4),
+        }
+    }
+
+    /// The seeds of a block at `first` in the lanes [`block_avx2::scrambled`] reads: the
+    /// five index shuffles', and the five first coordinates' followed by the two second ones'.
+    #[cfg(target_arch = "x86_64")]
+    #[inline]
+    fn block_seeds(&self, first: u32) -> ([u32; 8], [u32; 8]) {
+        let f = first as usize;
+        if let Some(seeds) = self.seeds
+            && f + Block::DIMENSIONS as usize <= SHARED_DIMENSIONS
+        {
+            let (x, y) = (&seeds.x[f..f + 5], &seeds.y[f..f + 4]);
+            let shuffle = seeds.shuffle[f..f + 8].try_into().expect("8 seeds");
+            return (shuffle, [x[0], x[1], x[2], x[3], x[4], y[1], y[3], 0]);
+        }
+        let (mut shuffle, mut coordinate) = ([0; 8], [0; 8]);
+        for k in 0..Block::DIMENSIONS as usize {
+            let (seed_x, seed_shuffle, seed_y) = seeds_of(self.hash_at(first + k as u32));
+            (shuffle[k], coordinate[k]) = (seed_shuffle, seed_x);
+            match k {
+                1 => coordinate[5] = seed_y,
+                3 => coordinate[6] = seed_y,
+                _ => {}
+            }
+        }
+        (shuffle, coordinate)
+    }
+}
+
+/// The numbers of a block of five dimensions requested 1D, 2D, 1D, 2D, 1D
+/// ([`Sampler::get_block_at`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Block {
+    pub d0: f32,
+    pub d1: (f32, f32),
+    pub d2: f32,
+    pub d3: (f32, f32),
+    pub d4: f32,
+}
+
+impl Block {
+    /// The dimensions a block spans.
+    pub const DIMENSIONS: u32 = 5;
+}
+
+/// `sobol_dim1(i).reverse_bits()` from `i`: Sobol's second generator matrix is Pascal's
+/// triangle mod 2, which maps the polynomial whose coefficients are the bits of `i` to the same
+/// polynomial of `1 + z`; over GF(2), `(1 + z)^(2^m) = 1 + z^(2^m)`, so the map is five
+/// steps, each adding every aligned half-block's high half into its low half. The lanes of
+/// [`block_avx2`] compute it so; one at a time the byte tables are cheaper.
+#[cfg(test)]
+fn sobol_dim1_reversed(mut i: u32) -> u32 {
+    i ^= (i >> 1) & 0x5555_5555;
+    i ^= (i >> 2) & 0x3333_3333;
+    i ^= (i >> 4) & 0x0f0f_0f0f;
+    i ^= (i >> 8) & 0x00ff_00ff;
+    i ^= i >> 16;
+    i
+}
+
+/// A [`Block`]'s numbers in the lanes of AVX2 vectors.
+#[cfg(target_arch = "x86_64")]
+mod block_avx2 {
+    use std::arch::x86_64::*;
+
+    /// [`super::laine_karras_permutation`] in each lane.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn laine_karras_permutation(x: __m256i, seed: __m256i) -> __m256i {
+        let mut x = _mm256_add_epi32(x, seed);
+        for m in [0x6c50_b47cu32, 0xb82f_1e52, 0xc7af_e638, 0x8d22_f6e6] {
+            x = _mm256_xor_si256(x, _mm256_mullo_epi32(x, _mm256_set1_epi32(m as i32)));
+        }
+        x
+    }
+
+    /// `u32::reverse_bits` in each lane: the bytes reversed, then each byte's nibbles by
+    /// table.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn reverse_bits(x: __m256i) -> __m256i {
+        let bytes = _mm256_shuffle_epi8(
+            x,
+            _mm256_setr_epi8(
+                3, 2, 1, 0, 7, 6, 5, 4, 11, 10, 9, 8, 15, 14, 13, 12, 3, 2, 1, 0, 7, 6, 5, 4, 11,
+                10, 9, 8, 15, 14, 13, 12,
+            ),
+        );
+        // `REVERSED[n]`: the 4 bits of `n` reversed.
+        const REVERSED: [i8; 16] = [0, 8, 4, 12, 2, 10, 6, 14, 1, 9, 5, 13, 3, 11, 7, 15];
+        let r = REVERSED;
+        let low_table = _mm256_setr_epi8(
+            r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12], r[13],
+            r[14], r[15], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11],
+            r[12], r[13], r[14], r[15],
+        );
+        // The same, shifted to the high nibble.
+        let high_table = _mm256_slli_epi16::<4>(low_table);
+        let nibble = _mm256_set1_epi8(0x0f);
+        let low = _mm256_and_si256(bytes, nibble);
+        let high = _mm256_and_si256(_mm256_srli_epi16::<4>(bytes), nibble);
+        _mm256_or_si256(
+            _mm256_shuffle_epi8(high_table, low),
+            _mm256_shuffle_epi8(low_table, high),
+        )
+    }
+
+    /// [`super::sobol_dim1_reversed`] in each lane.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn sobol_dim1_reversed(mut i: __m256i) -> __m256i {
+        i = _mm256_xor_si256(
+            i,
+            _mm256_and_si256(_mm256_srli_epi32::<1>(i), _mm256_set1_epi32(0x5555_5555)),
+        );
+        i = _mm256_xor_si256(
+            i,
+            _mm256_and_si256(_mm256_srli_epi32::<2>(i), _mm256_set1_epi32(0x3333_3333)),
+        );
+        i = _mm256_xor_si256(
+            i,
+            _mm256_and_si256(_mm256_srli_epi32::<4>(i), _mm256_set1_epi32(0x0f0f_0f0f)),
+        );
+        i = _mm256_xor_si256(
+            i,
+            _mm256_and_si256(_mm256_srli_epi32::<8>(i), _mm256_set1_epi32(0x00ff_00ff)),
+        );
+        _mm256_xor_si256(i, _mm256_srli_epi32::<16>(i))
+    }
+
+    /// A block's numbers for the sample whose index reversed is `index_reversed`: lanes 0–4
+    /// the five dimensions' first coordinates, 5 and 6 the second coordinates of dimensions 1
+    /// and 3 (lane 7 is not used). `shuffle` holds each dimension's index-shuffle seed in its
+    /// lane, `coordinate` each lane's scramble seed. The operations of
+    /// [`Sampler::value_2d`](super::Sampler) lane by lane.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn scrambled(
+        index_reversed: u32,
+        shuffle: &[u32; 8],
+        coordinate: &[u32; 8],
+    ) -> [f32; 8] {
+        // SAFETY: 8 u32s read from arrays of 8.
+        let (shuffle, coordinate) = unsafe {
+            (
+                _mm256_loadu_si256(shuffle.as_ptr().cast()),
+                _mm256_loadu_si256(coordinate.as_ptr().cast()),
+            )
+        };
+        // Each dimension's shuffled index, reversed (the permutation's output) and natural.
+        let j = laine_karras_permutation(_mm256_set1_epi32(index_reversed as i32), shuffle);
+        let i = reverse_bits(j);
+        // First coordinates scramble `i` reversed (Sobol's first dimension is the bit
+        // reversal, which the final reversal undoes); second ones Sobol's second dimension of
+        // `i`, reversed.
+        let second = _mm256_permutevar8x32_epi32(
+            sobol_dim1_reversed(i),
+            _mm256_setr_epi32(0, 0, 0, 0, 0, 1, 3, 0),
+        );
+        let points = _mm256_blend_epi32::<0b0110_0000>(i, second);
+        let scrambled = reverse_bits(laine_karras_permutation(points, coordinate));
+        // `to_unit` in each lane: the top 24 bits, exactly a float.
+        let u = _mm256_mul_ps(
+            _mm256_cvtepi32_ps(_mm256_srli_epi32::<8>(scrambled)),
+            _mm256_set1_ps(1.0 / (1u32 << 24) as f32),
+        );
+        let mut out = [0.0f32; 8];
+        // SAFETY: 8 floats into an array of 8.
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), u) };
+        out
     }
 }
 
@@ -358,6 +626,53 @@ mod tests {
                 }
             }
             assert_eq!(sobol_dim1(i), x, "index {i}");
+        }
+    }
+
+    #[test]
+    fn sobol_dim1_by_pascal_steps_matches_the_tables() {
+        let hashed = (0..100_000u64).map(|k| mix64(k) as u32);
+        for i in [0u32, 1, 2, 3, 255, 256, u32::MAX, 1 << 31]
+            .into_iter()
+            .chain(hashed)
+        {
+            assert_eq!(
+                sobol_dim1_reversed(i),
+                sobol_dim1(i).reverse_bits(),
+                "index {i}"
+            );
+        }
+    }
+
+    /// A block's numbers are the single requests' bit for bit: both samplers, with and without
+    /// a pixel's shared seeds, blocks inside, across and past the shared dimensions, the AVX2
+    /// lanes (where the CPU has them) and the portable code.
+    #[test]
+    fn blocks_equal_the_single_requests() {
+        let bits = |b: Block| [b.d0, b.d1.0, b.d1.1, b.d2, b.d3.0, b.d3.1, b.d4].map(f32::to_bits);
+        for kind in [SamplerKind::Sobol, SamplerKind::Independent] {
+            let streams = PixelStreams::new(kind, 7, 31_337);
+            let hashed = (0..300u64).map(|k| mix64(k) as u32);
+            for index in [0u32, 1, 2, 3, 64, 1000, u32::MAX]
+                .into_iter()
+                .chain(hashed)
+            {
+                for s in [streams.sampler(index), Sampler::new(kind, 7, 31_337, index)] {
+                    for first in 0..2 * SHARED_DIMENSIONS as u32 {
+                        let single = Block {
+                            d0: s.get_1d_at(first),
+                            d1: s.get_2d_at(first + 1),
+                            d2: s.get_1d_at(first + 2),
+                            d3: s.get_2d_at(first + 3),
+                            d4: s.get_1d_at(first + 4),
+                        };
+                        for avx2 in [s.avx2, false] {
+                            let block = Sampler { avx2, ..s.clone() }.get_block_at(first);
+                            assert_eq!(bits(block), bits(single), "{kind:?} {index} {first}");
+                        }
+                    }
+                }
+            }
         }
     }
 

@@ -14,59 +14,85 @@ use super::surface::SurfacePoint;
 use super::visibility::{BvhVisibility, Visibility};
 use crate::geometry::offset_ray_origin;
 use crate::light::LightSamplers;
-use crate::sampler::Sampler;
+use crate::sampler::{Block, Sampler};
 use crate::scene::Scene;
 
-/// Where the random numbers one path vertex uses sit in its sample's stream: a block of
-/// dimensions in this order whatever the path hits — which emitter (1D), the point on it (2D),
-/// which lobe of the BSDF (1D), the direction in it (2D), Russian roulette (1D) — so a sample's
-/// stream layout never depends on its path. The emitter, point and direction numbers are
-/// computed as the vertex starts (their arithmetic overlaps the ray's traversal; computed where
-/// used they cost a Cornell box render 8 %), the lobe and roulette numbers only if used (a
-/// Lambertian surface has one lobe; roulette starts at depth 3).
+/// The random numbers one path vertex uses: a block of dimensions of its sample's stream in
+/// this order whatever the path hits — which emitter (1D), the point on it (2D), which lobe of
+/// the BSDF (1D), the direction in it (2D), Russian roulette (1D) — so a sample's stream layout
+/// never depends on its path. Where the sampler computes a block's numbers together in the
+/// lanes of SIMD vectors (`sobol` with AVX2: [`Sampler::blocks_pay`]) all are computed as the
+/// vertex starts; else the emitter, point and direction numbers are, and the lobe and roulette
+/// numbers only if used (a Lambertian surface has one lobe; roulette starts at depth 3).
+/// Either way their arithmetic overlaps the ray's traversal (computed where used they cost a
+/// Cornell box render 8 %).
 #[derive(Clone, Copy, Debug)]
 struct VertexSamples {
     first: u32,
+    /// The block's numbers: all of them where `whole`, else the emitter's, the point's and the
+    /// direction's (the lobe's and the roulette's are not computed).
+    numbers: Block,
+    whole: bool,
 }
 
 impl VertexSamples {
-    const LIGHT: u32 = 0;
-    const POINT: u32 = 1;
     const LOBE: u32 = 2;
-    const BSDF: u32 = 3;
     const ROULETTE: u32 = 4;
-    const COUNT: u32 = 5;
 
+    /// The next vertex's numbers, all of them where `whole` (what [`Sampler::blocks_pay`]
+    /// says, asked once a path).
     #[inline]
-    fn reserve(sampler: &mut Sampler) -> VertexSamples {
+    fn next(sampler: &mut Sampler, whole: bool) -> VertexSamples {
+        let first = sampler.reserve(Block::DIMENSIONS);
+        let numbers = if whole {
+            sampler.get_block_at(first)
+        } else {
+            Block {
+                d0: sampler.get_1d_at(first),
+                d1: sampler.get_2d_at(first + 1),
+                d2: 0.0,
+                d3: sampler.get_2d_at(first + 3),
+                d4: 0.0,
+            }
+        };
         VertexSamples {
-            first: sampler.reserve(Self::COUNT),
+            first,
+            numbers,
+            whole,
         }
     }
 
     #[inline]
-    fn light(self, s: &Sampler) -> f32 {
-        s.get_1d_at(self.first + Self::LIGHT)
+    fn light(self) -> f32 {
+        self.numbers.d0
     }
 
     #[inline]
-    fn point(self, s: &Sampler) -> (f32, f32) {
-        s.get_2d_at(self.first + Self::POINT)
+    fn point(self) -> (f32, f32) {
+        self.numbers.d1
     }
 
     #[inline]
     fn lobe(self, s: &Sampler) -> f32 {
-        s.get_1d_at(self.first + Self::LOBE)
+        if self.whole {
+            self.numbers.d2
+        } else {
+            s.get_1d_at(self.first + Self::LOBE)
+        }
     }
 
     #[inline]
-    fn bsdf(self, s: &Sampler) -> (f32, f32) {
-        s.get_2d_at(self.first + Self::BSDF)
+    fn bsdf(self) -> (f32, f32) {
+        self.numbers.d3
     }
 
     #[inline]
     fn roulette(self, s: &Sampler) -> f32 {
-        s.get_1d_at(self.first + Self::ROULETTE)
+        if self.whole {
+            self.numbers.d4
+        } else {
+            s.get_1d_at(self.first + Self::ROULETTE)
+        }
     }
 }
 
@@ -207,6 +233,7 @@ pub fn radiance_with(
 ) -> Vec3A {
     let max_depth = settings.max_depth.unwrap_or(u32::MAX);
     let mis = settings.mis;
+    let whole_blocks = sampler.blocks_pay();
     let mut path = PathState {
         l: Vec3A::ZERO,
         beta: Vec3A::ONE,
@@ -216,8 +243,7 @@ pub fn radiance_with(
         from: None,
     };
     loop {
-        let u = VertexSamples::reserve(sampler);
-        let (u_light, u_point, u_bsdf) = (u.light(sampler), u.point(sampler), u.bsdf(sampler));
+        let u = VertexSamples::next(sampler, whole_blocks);
 
         // Find the next vertex.
         stats.rays += 1;
@@ -263,7 +289,16 @@ pub fn radiance_with(
         if bsdf.has_smooth() {
             path.l += path.beta
                 * estimate_direct(
-                    visibility, scene, lights, &sp, &bsdf, wo_local, mis, u_light, u_point, stats,
+                    visibility,
+                    scene,
+                    lights,
+                    &sp,
+                    &bsdf,
+                    wo_local,
+                    mis,
+                    u.light(),
+                    u.point(),
+                    stats,
                 );
         }
 
@@ -273,7 +308,7 @@ pub fn radiance_with(
         } else {
             0.0
         };
-        let Some(bs) = bsdf.sample(wo_local, lobe, u_bsdf) else {
+        let Some(bs) = bsdf.sample(wo_local, lobe, u.bsdf()) else {
             break;
         };
         // `path.depth < max_depth` here (the check after the emission above ended the path
