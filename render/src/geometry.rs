@@ -7,7 +7,7 @@
 //! misses both of its triangles, and a conservative bound on the rounding error of the hit point
 //! so that a ray leaving a surface never hits that surface again, at any scene scale.
 
-use glam::Vec3A;
+use glam::{BVec3A, Vec3A, Vec3Swizzles};
 use tessera_scene::unfused::cross;
 
 /// `γ(n) = n ε / (1 − n ε)`, with `ε` half an ulp of 1: the bound on the relative rounding error
@@ -77,27 +77,39 @@ impl PreparedRay {
     /// `direction` need not be normalised; distances `t` are in units of its length.
     #[inline(always)]
     pub fn new(origin: Vec3A, direction: Vec3A) -> Self {
+        // kz: the axis of the direction's largest magnitude (ties to the later axis), chosen
+        // and applied without branches (bounce rays' axes are random).
         let a = direction.abs();
-        let kz = if a.x > a.y {
-            if a.x > a.z { 0 } else { 2 }
-        } else if a.y > a.z {
+        let x_largest = a.x > a.y && a.x > a.z;
+        let y_largest = !(a.x > a.y) && a.y > a.z;
+        let kz = if x_largest {
+            0
+        } else if y_largest {
             1
         } else {
             2
         };
-        let kx = (kz + 1) % 3;
-        let ky = (kx + 1) % 3;
-        let d = [direction[kx], direction[ky], direction[kz]];
+        // (kx, ky, kz): (1, 2, 0), (2, 0, 1) or (0, 1, 2).
+        let permute = |v: Vec3A| {
+            Vec3A::select(
+                BVec3A::splat(x_largest),
+                v.yzx(),
+                Vec3A::select(BVec3A::splat(y_largest), v.zxy(), v),
+            )
+        };
+        let d = permute(direction);
+        // `(−d_x / d_z, −d_y / d_z, 1 / d_z)`: three IEEE divisions, in one instruction.
+        let s = Vec3A::new(-d.x, -d.y, 1.0) / Vec3A::splat(d.z);
         PreparedRay {
             origin,
             direction,
-            origin_permuted: [origin[kx], origin[ky], origin[kz]],
-            kx,
-            ky,
+            origin_permuted: permute(origin).to_array(),
+            kx: [1, 2, 0][kz],
+            ky: [2, 0, 1][kz],
             kz,
-            sx: -d[0] / d[2],
-            sy: -d[1] / d[2],
-            sz: 1.0 / d[2],
+            sx: s.x,
+            sy: s.y,
+            sz: s.z,
         }
     }
 
@@ -276,6 +288,68 @@ pub fn offset_ray_origin(p: Vec3A, p_error: Vec3A, n: Vec3A, w: Vec3A) -> Vec3A 
 mod tests {
     use super::*;
     use glam::vec3a;
+
+    /// The branch-free ray set-up gives the permutation and shear of the test's definition
+    /// (pbrt-v4's, one component at a time), bit for bit: on random directions, on directions
+    /// with equal, zero, negative-zero, infinite and NaN components.
+    #[test]
+    fn prepared_ray_is_the_scalar_set_up() {
+        let reference = |o: Vec3A, d: Vec3A| {
+            let a = d.abs();
+            let kz = if a.x > a.y {
+                if a.x > a.z { 0 } else { 2 }
+            } else if a.y > a.z {
+                1
+            } else {
+                2
+            };
+            let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+            let p = [d[kx], d[ky], d[kz]];
+            let s = [-p[0] / p[2], -p[1] / p[2], 1.0 / p[2]].map(f32::to_bits);
+            (kx, ky, kz, [o[kx], o[ky], o[kz]].map(f32::to_bits), s)
+        };
+        let special = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.5,
+            2.0,
+            f32::INFINITY,
+            f32::NAN,
+            1e-30,
+        ];
+        let mut dirs: Vec<Vec3A> = Vec::new();
+        for &x in &special {
+            for &y in &special {
+                for &z in &special {
+                    dirs.push(vec3a(x, y, z));
+                }
+            }
+        }
+        let mut state = 1u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        };
+        for _ in 0..100_000 {
+            dirs.push(vec3a(next(), next(), next()));
+        }
+        let o = vec3a(0.1, -2.0, 3.5);
+        for d in dirs {
+            let r = PreparedRay::new(o, d);
+            let got = (
+                r.kx,
+                r.ky,
+                r.kz,
+                r.origin_permuted.map(f32::to_bits),
+                [r.sx, r.sy, r.sz].map(f32::to_bits),
+            );
+            assert_eq!(got, reference(o, d), "direction {d}");
+        }
+    }
 
     #[test]
     fn next_float_steps_one_ulp() {
