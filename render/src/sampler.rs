@@ -419,9 +419,23 @@ impl Sampler<'_> {
     pub fn get_block_at(&self, first: u32) -> Block {
         #[cfg(target_arch = "x86_64")]
         if self.blocks_pay() {
-            let (shuffle, coordinate) = self.block_seeds(first);
-            // SAFETY: `avx2` is set only where the CPU has AVX2.
-            let u = unsafe { block_avx2::scrambled(self.index_reversed, &shuffle, &coordinate) };
+            let f = first as usize;
+            let u = match self.seeds {
+                Some(seeds) if f + Block::DIMENSIONS as usize <= SHARED_DIMENSIONS => {
+                    let (shuffle, x, y) = (
+                        eight(&seeds.shuffle[f..f + 8]),
+                        eight(&seeds.x[f..f + 8]),
+                        eight(&seeds.y[f..f + 8]),
+                    );
+                    // SAFETY: `avx2` is set only where the CPU has AVX2.
+                    unsafe { block_avx2::scrambled(self.index_reversed, shuffle, x, y) }
+                }
+                _ => {
+                    let (shuffle, x, y) = self.block_seeds(first);
+                    // SAFETY: as above.
+                    unsafe { block_avx2::scrambled(self.index_reversed, &shuffle, &x, &y) }
+                }
+            };
             return Block {
                 d0: u[0],
                 d1: (u[1], u[5]),
@@ -439,31 +453,24 @@ impl Sampler<'_> {
         }
     }
 
-    /// The seeds of a block at `first` in the lanes [`block_avx2::scrambled`] reads: the
-    /// five index shuffles', and the five first coordinates' followed by the two second ones'.
+    /// The seeds of the block at `first` (the index shuffles', the first coordinates' and the
+    /// second ones') from its dimensions' hashes, where no [`PixelStreams`] holds them.
     #[cfg(target_arch = "x86_64")]
-    #[inline]
-    fn block_seeds(&self, first: u32) -> ([u32; 8], [u32; 8]) {
-        let f = first as usize;
-        if let Some(seeds) = self.seeds
-            && f + Block::DIMENSIONS as usize <= SHARED_DIMENSIONS
-        {
-            let (x, y) = (&seeds.x[f..f + 5], &seeds.y[f..f + 4]);
-            let shuffle = seeds.shuffle[f..f + 8].try_into().expect("8 seeds");
-            return (shuffle, [x[0], x[1], x[2], x[3], x[4], y[1], y[3], 0]);
-        }
-        let (mut shuffle, mut coordinate) = ([0; 8], [0; 8]);
+    #[inline(never)]
+    fn block_seeds(&self, first: u32) -> ([u32; 8], [u32; 8], [u32; 8]) {
+        let (mut shuffle, mut x, mut y) = ([0; 8], [0; 8], [0; 8]);
         for k in 0..Block::DIMENSIONS as usize {
-            let (seed_x, seed_shuffle, seed_y) = seeds_of(self.hash_at(first + k as u32));
-            (shuffle[k], coordinate[k]) = (seed_shuffle, seed_x);
-            match k {
-                1 => coordinate[5] = seed_y,
-                3 => coordinate[6] = seed_y,
-                _ => {}
-            }
+            (x[k], shuffle[k], y[k]) = seeds_of(self.hash_at(first + k as u32));
         }
-        (shuffle, coordinate)
+        (shuffle, x, y)
     }
+}
+
+/// The eight seeds a slice starts with, as an array (no copy).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn eight(seeds: &[u32]) -> &[u32; 8] {
+    seeds[..8].try_into().expect("8 seeds")
 }
 
 /// The numbers of a block of five dimensions requested 1D, 2D, 1D, 2D, 1D
@@ -569,9 +576,12 @@ mod block_avx2 {
 
     /// A block's numbers for the sample whose index reversed is `index_reversed`: lanes 0–4
     /// the five dimensions' first coordinates, 5 and 6 the second coordinates of dimensions 1
-    /// and 3 (lane 7 is not used). `shuffle` holds each dimension's index-shuffle seed in its
-    /// lane, `coordinate` each lane's scramble seed. The operations of
-    /// [`Sampler::value_2d`](super::Sampler) lane by lane.
+    /// and 3 (lane 7 is not used). Lane `k` of `shuffle`, `x` and `y` holds dimension `k`'s
+    /// index-shuffle, first-coordinate and second-coordinate seed (lanes 5–7 are not read).
+    /// The operations of [`Sampler::value_2d`](super::Sampler) lane by lane.
+    ///
+    /// The seeds are read straight from where they are kept: copied to the stack first by
+    /// scalar stores, their vector loads would wait for the stores to retire.
     ///
     /// # Safety
     /// The CPU must have AVX2.
@@ -579,15 +589,22 @@ mod block_avx2 {
     pub unsafe fn scrambled(
         index_reversed: u32,
         shuffle: &[u32; 8],
-        coordinate: &[u32; 8],
+        x: &[u32; 8],
+        y: &[u32; 8],
     ) -> [f32; 8] {
         // SAFETY: 8 u32s read from arrays of 8.
-        let (shuffle, coordinate) = unsafe {
+        let (shuffle, x, y) = unsafe {
             (
                 _mm256_loadu_si256(shuffle.as_ptr().cast()),
-                _mm256_loadu_si256(coordinate.as_ptr().cast()),
+                _mm256_loadu_si256(x.as_ptr().cast()),
+                _mm256_loadu_si256(y.as_ptr().cast()),
             )
         };
+        // Each lane's scramble seed: the first coordinates', then dimensions 1's and 3's
+        // second.
+        let second_seeds =
+            _mm256_permutevar8x32_epi32(y, _mm256_setr_epi32(0, 0, 0, 0, 0, 1, 3, 0));
+        let coordinate = _mm256_blend_epi32::<0b0110_0000>(x, second_seeds);
         // Each dimension's shuffled index, reversed (the permutation's output) and natural.
         let j = laine_karras_permutation(_mm256_set1_epi32(index_reversed as i32), shuffle);
         let i = reverse_bits(j);
