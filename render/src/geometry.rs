@@ -273,7 +273,14 @@ pub fn offset_ray_origin(p: Vec3A, p_error: Vec3A, n: Vec3A, w: Vec3A) -> Vec3A 
     if w.dot(n) < 0.0 {
         offset = -offset;
     }
-    let mut po = p + offset;
+    round_away(p + offset, offset)
+}
+
+/// Each component of `po` stepped to the next float up where `offset`'s is positive, down where
+/// it is negative ([`next_float_up`], [`next_float_down`]).
+#[cfg(not(target_arch = "x86_64"))]
+#[inline]
+fn round_away(mut po: Vec3A, offset: Vec3A) -> Vec3A {
     for i in 0..3 {
         if offset[i] > 0.0 {
             po[i] = next_float_up(po[i]);
@@ -284,10 +291,113 @@ pub fn offset_ray_origin(p: Vec3A, p_error: Vec3A, n: Vec3A, w: Vec3A) -> Vec3A 
     po
 }
 
+/// The same, in the lanes of SSE2 (every x86-64 CPU has it), without branches: the offset's
+/// sign is random across rays, and the per-component branches were a seventh of the Cornell
+/// box's mispredictions.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn round_away(po: Vec3A, offset: Vec3A) -> Vec3A {
+    use std::arch::x86_64::*;
+    #[inline(always)]
+    fn select(mask: __m128i, a: __m128i, b: __m128i) -> __m128i {
+        // SAFETY: SSE2 is part of x86-64.
+        unsafe { _mm_or_si128(_mm_and_si128(mask, a), _mm_andnot_si128(mask, b)) }
+    }
+    // SAFETY: SSE2 is part of x86-64.
+    unsafe {
+        let (v, o): (__m128, __m128) = (po.into(), offset.into());
+        let zero = _mm_setzero_ps();
+        let bits = _mm_castps_si128(v);
+        let at_zero = _mm_castps_si128(_mm_cmpeq_ps(v, zero));
+        // Up: the bits +1 above zero, −1 below it (and for NaN); from ±0, the least positive
+        // float; +∞ stays. Down: the opposite steps; from ±0, the least negative float; −∞ stays.
+        let above = _mm_castps_si128(_mm_cmpgt_ps(v, zero));
+        let step = select(above, _mm_set1_epi32(1), _mm_set1_epi32(-1));
+        let up = select(at_zero, _mm_set1_epi32(1), _mm_add_epi32(bits, step));
+        let up = select(
+            _mm_castps_si128(_mm_cmpeq_ps(v, _mm_set1_ps(f32::INFINITY))),
+            bits,
+            up,
+        );
+        let down = select(
+            at_zero,
+            _mm_set1_epi32(0x8000_0001_u32 as i32),
+            _mm_sub_epi32(bits, step),
+        );
+        let down = select(
+            _mm_castps_si128(_mm_cmpeq_ps(v, _mm_set1_ps(f32::NEG_INFINITY))),
+            bits,
+            down,
+        );
+        let r = select(
+            _mm_castps_si128(_mm_cmpgt_ps(o, zero)),
+            up,
+            select(_mm_castps_si128(_mm_cmplt_ps(o, zero)), down, bits),
+        );
+        Vec3A::from(_mm_castsi128_ps(r))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use glam::vec3a;
+
+    /// The branch-free rounding of an offset ray origin is the component-by-component one of
+    /// its definition, bit for bit: zeros of both signs, infinities, NaN, denormals, the
+    /// largest floats and random values, under offsets of each sign and zero.
+    #[test]
+    fn round_away_is_next_float_by_component() {
+        let reference = |po: Vec3A, offset: Vec3A| {
+            let mut r = po;
+            for i in 0..3 {
+                if offset[i] > 0.0 {
+                    r[i] = next_float_up(po[i]);
+                } else if offset[i] < 0.0 {
+                    r[i] = next_float_down(po[i]);
+                }
+            }
+            r.to_array().map(f32::to_bits)
+        };
+        let mut values = vec![
+            0.0,
+            -0.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            -f32::NAN,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            f32::from_bits(1),
+            f32::from_bits(0x8000_0001),
+            f32::MAX,
+            f32::MIN,
+            1.0,
+            -1.0,
+        ];
+        let mut state = 7u64;
+        for _ in 0..3000 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            values.push(f32::from_bits((state >> 32) as u32));
+        }
+        let offsets = [1e-6, -1e-6, 0.0, -0.0, f32::NAN];
+        for (k, &x) in values.iter().enumerate() {
+            let y = values[(k * 7 + 3) % values.len()];
+            let z = values[(k * 13 + 5) % values.len()];
+            let po = vec3a(x, y, z);
+            for &a in &offsets {
+                for &b in &offsets {
+                    for &c in &offsets {
+                        let offset = vec3a(a, b, c);
+                        let got = round_away(po, offset).to_array().map(f32::to_bits);
+                        assert_eq!(got, reference(po, offset), "{po:?} {offset:?}");
+                    }
+                }
+            }
+        }
+    }
 
     /// The branch-free ray set-up gives the permutation and shear of the test's definition
     /// (pbrt-v4's, one component at a time), bit for bit: on random directions, on directions
