@@ -375,13 +375,7 @@ mod tests {
             1.0,
             -1.0,
         ];
-        let mut state = 7u64;
-        for _ in 0..3000 {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            values.push(f32::from_bits((state >> 32) as u32));
-        }
+        values.extend((0..3000u64).map(|k| f32::from_bits(crate::sampler::mix64(k) as u32)));
         let offsets = [1e-6, -1e-6, 0.0, -0.0, f32::NAN];
         for (k, &x) in values.iter().enumerate() {
             let y = values[(k * 7 + 3) % values.len()];
@@ -437,13 +431,8 @@ mod tests {
                 }
             }
         }
-        let mut state = 1u64;
-        let mut next = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-        };
+        let mut u = crate::bvh::lcg(1);
+        let mut next = || 2.0 * u() - 1.0;
         for _ in 0..100_000 {
             dirs.push(vec3a(next(), next(), next()));
         }

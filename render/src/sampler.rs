@@ -249,7 +249,10 @@ pub struct Sampler<'a> {
     /// `index.reverse_bits()` (what `sobol` scrambles), computed once for all dimensions.
     index_reversed: u32,
     dimension: u32,
-    /// The hashes of the first dimensions, where a [`PixelStreams`] has them.
+    /// The hashes of the first dimensions, where a [`PixelStreams`] has them: `seeds`'
+    /// hashes, kept as a slice so that [`hash_at`](Self::hash_at) costs one bounds check
+    /// (through the `Option` it cost the independent sampler 0.6 % of a Cornell box's
+    /// instructions).
     shared: &'a [u64],
     /// The same dimensions' seeds, for blocks.
     seeds: Option<&'a SharedSeeds>,
@@ -374,8 +377,8 @@ impl Sampler<'_> {
         match self.kind {
             SamplerKind::Independent => to_unit(h as u32),
             SamplerKind::Sobol => {
-                let i = self.shuffled_index((h >> 32) as u32);
-                to_unit(scrambled_dim0(i, h as u32))
+                let (seed_x, seed_shuffle, _) = seeds_of(h);
+                to_unit(scrambled_dim0(self.shuffled_index(seed_shuffle), seed_x))
             }
         }
     }

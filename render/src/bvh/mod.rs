@@ -387,7 +387,7 @@ fn lcg_step(state: &mut u64) -> f32 {
 
 /// [`lcg_step`]'s stream from `seed`.
 #[cfg(test)]
-fn lcg(mut seed: u64) -> impl FnMut() -> f32 {
+pub(crate) fn lcg(mut seed: u64) -> impl FnMut() -> f32 {
     move || lcg_step(&mut seed)
 }
 
